@@ -1,0 +1,1 @@
+"""ipm_eval package."""

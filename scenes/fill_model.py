@@ -1,0 +1,388 @@
+"""The grain fill model (seed section 3.1.2), with the corrections of DESIGN.md.
+
+Per pour, grain landing at an impact point forms the tended cone of Eq. 3.1/3.3, whose
+free slope is tan α (the printed r / tan α is a typo); it may only reach the flowing
+region grown from the impact cell into neighbours not higher than the cell it flows from
+(Eq. 3.5 with ≤), and across the cart wall only where the surface reaches the rim. The
+offset Δh of Eq. 3.7 is solved exactly so that the added thickness times the cell area
+d² equals the poured volume; Δh may be negative. The region is then grown again from the
+raised surface and Δh re-solved until the region stops growing, so grain piling against
+a ridge flows over it instead of standing steeper than repose. Jostling (Eq. 3.8) is a
+Gaussian filter on grain thickness with reflecting walls, which conserves mass. A ring of
+ground cells outside the walls receives spilled grain.
+
+The model is a plant in the python-control sense: :meth:`GrainFillModel.step` maps (state,
+input, dt) to the next state and returns what happened.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from scenes.constants import FILL_CELL_M, GRAVITY_MPS2, SPILL_RING_CELLS
+from scenes.fill_kernel import pour_kernel
+from scenes.heightmap import Heightmap
+from scenes.specs import CartSpec, GrainSpec
+
+#: Allowed grid cell sizes, m (issue range 1 cm to 50 cm, with margin).
+CELL_RANGE_M = (0.005, 1.0)
+#: Trajectory samples per cell length when searching the impact point.
+_TRAJECTORY_SAMPLES_PER_CELL = 4
+#: Jostling below this σ in cells is a no-op (the Gaussian is narrower than 1/1000 cell).
+_MIN_JOSTLE_SIGMA_CELLS = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class PourResult:
+    """What one pour did.
+
+    Attributes
+    ----------
+    impact_xy_m:
+        Cart-frame impact point, m.
+    poured_m3, in_cart_m3, spilled_m3:
+        Volume poured, volume that stayed in the cart, volume that reached the ground
+        ring or fell outside the grid (m³); poured = in_cart + spilled.
+    delta_h_m:
+        The cone offset Δh of Eq. 3.7, m (0 when nothing was poured or it all fell outside).
+    spill_xy_m:
+        (k, 2) float64, cart-frame centres of ground cells that received grain, m (or the
+        impact point itself when the grain missed the grid).
+    spill_cell_m3:
+        (k,) float64, volume each of those received, m³.
+    """
+
+    impact_xy_m: tuple[float, float]
+    poured_m3: float
+    in_cart_m3: float
+    spilled_m3: float
+    delta_h_m: float
+    spill_xy_m: np.ndarray
+    spill_cell_m3: np.ndarray
+
+
+def _finite(name: str, value: object, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return arr
+
+
+def _non_negative(name: str, value: float) -> float:
+    v = float(_finite(name, value))
+    if v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+class GrainFillModel:
+    """Grain piling in a cart on a square grid of cells.
+
+    Parameters
+    ----------
+    cart, grain:
+        Specifications; the cart's interior is tiled by round(L / d) × round(W / d) cells
+        of exactly ``cell_m`` (so the modelled interior differs from the spec by less than
+        half a cell on each axis).
+    cell_m:
+        Grid cell size d, m, within :data:`CELL_RANGE_M`.
+    jostle_sigma_m:
+        Jostling strength: the σ (m) of the Gaussian the grain thickness is filtered with
+        per second of pouring; a pour of duration τ is filtered with σ·√τ, so the result
+        does not depend on the time step. ``None`` takes ``cart.jostle_sigma_m``; 0 is off.
+    exit_velocity_mps:
+        Grain velocity leaving the auger boot in the cart frame, (vx, vy, vz) m/s, for the
+        trajectory of Eq. 3.2. Default: 1.5 m/s toward the far rim and 2 m/s down (S660,
+        seed section 3.1.3).
+    """
+
+    def __init__(
+        self,
+        cart: CartSpec,
+        grain: GrainSpec,
+        cell_m: float = FILL_CELL_M,
+        jostle_sigma_m: float | None = None,
+        exit_velocity_mps: tuple[float, float, float] = (0.0, 1.5, -2.0),
+    ) -> None:
+        d = float(_finite("cell_m", cell_m))
+        if not CELL_RANGE_M[0] <= d <= CELL_RANGE_M[1]:
+            raise ValueError(
+                f"cell_m must be in [{CELL_RANGE_M[0]}, {CELL_RANGE_M[1]}] m, got {cell_m!r}"
+            )
+        sigma = cart.jostle_sigma_m if jostle_sigma_m is None else jostle_sigma_m
+        self._jostle_sigma_m = _non_negative("jostle_sigma_m", sigma)
+        self._exit_velocity = _finite("exit_velocity_mps", exit_velocity_mps, (3,))
+        if not 1.0 <= grain.angle_of_repose_deg <= 89.0:
+            raise ValueError(
+                "grain.angle_of_repose_deg must be in [1, 89] deg, "
+                f"got {grain.angle_of_repose_deg!r}"
+            )
+        if not 0.0 < grain.back_pile_lambda <= 1.0:
+            raise ValueError(
+                f"grain.back_pile_lambda must be in (0, 1], got {grain.back_pile_lambda!r}"
+            )
+        self.cart = cart
+        self.grain = grain
+        self.cell_m = d
+        alpha = math.radians(grain.angle_of_repose_deg)
+        self._tan_front = math.tan(alpha)
+        self._tan_back = math.tan(grain.back_pile_lambda * alpha)
+
+        self.nx = max(1, round(cart.length_m / d))
+        self.ny = max(1, round(cart.width_m / d))
+        k = SPILL_RING_CELLS
+        self._ring = k
+        self._full_shape = (self.nx + 2 * k, self.ny + 2 * k)
+        self._x0 = -(0.5 * self.nx + k) * d + 0.5 * d
+        self._y0 = -(0.5 * self.ny + k) * d + 0.5 * d
+        self.rim_z_m = cart.rim_z_m
+        self.ground_z_m = -cart.floor_height_m
+        self._half_inner = (0.5 * self.nx * d, 0.5 * self.ny * d)
+        self._wall_m = cart.wall_thickness_m
+
+        interior = np.zeros(self._full_shape, dtype=bool)
+        interior[k : k + self.nx, k : k + self.ny] = True
+        self._interior = interior
+        self._interior_flat = interior.ravel()
+        xs, ys = self._full_centres()
+        base = np.full(self._full_shape, self.ground_z_m)
+        base[k : k + self.nx, k : k + self.ny] = cart.floor_z(
+            xs[k : k + self.nx, None], ys[None, k : k + self.ny]
+        )
+        self._base = base
+        self._height = base.copy()
+        self._poured_m3 = 0.0
+        self._spilled_m3 = 0.0
+
+    # -- grid geometry -------------------------------------------------------------------
+
+    def _full_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        nxf, nyf = self._full_shape
+        return (
+            self._x0 + self.cell_m * np.arange(nxf),
+            self._y0 + self.cell_m * np.arange(nyf),
+        )
+
+    @property
+    def interior_slice(self) -> tuple[slice, slice]:
+        """Index of the cart interior inside the full grid (interior plus ground ring)."""
+        k = self._ring
+        return (slice(k, k + self.nx), slice(k, k + self.ny))
+
+    @property
+    def floor(self) -> Heightmap:
+        """The inner floor h_cart on the interior grid."""
+        return self._interior_heightmap(self._base)
+
+    def _interior_heightmap(self, full: np.ndarray) -> Heightmap:
+        d = self.cell_m
+        origin = (self._x0 + self._ring * d, self._y0 + self._ring * d)
+        z = full[self.interior_slice].astype(np.float32)
+        return Heightmap(origin, (d, d), z, np.ones(z.shape, dtype=bool))
+
+    # -- state -----------------------------------------------------------------------------
+
+    @property
+    def heightmap(self) -> Heightmap:
+        """Grain surface over the cart interior, cart frame, m (the floor where empty)."""
+        return self._interior_heightmap(self._height)
+
+    @property
+    def surface_m(self) -> np.ndarray:
+        """(NX, NY) float64 copy of the surface on the full grid including the ground ring."""
+        return self._height.copy()
+
+    @property
+    def grain_volume_m3(self) -> float:
+        """Grain in the cart, m³."""
+        thickness = self._height[self.interior_slice] - self._base[self.interior_slice]
+        return float(np.sum(thickness) * self.cell_m**2)
+
+    @property
+    def spilled_m3(self) -> float:
+        """Cumulative spilled grain since the last reset, m³."""
+        return self._spilled_m3
+
+    @property
+    def poured_m3(self) -> float:
+        """Cumulative poured grain since the last reset, m³."""
+        return self._poured_m3
+
+    def reset(self, heightmap: Heightmap | None = None) -> None:
+        """Empty the cart, or set its surface from ``heightmap`` (any grid over the cart
+        frame; resampled area-weighted onto the model grid, floor where it has no value,
+        never below the floor). Clears the ground ring and the cumulative counters."""
+        self._height = self._base.copy()
+        if heightmap is not None:
+            d = self.cell_m
+            origin = (self._x0 + self._ring * d, self._y0 + self._ring * d)
+            if (
+                heightmap.shape == (self.nx, self.ny)
+                and np.allclose(heightmap.origin_xy_m, origin, atol=1e-9)
+                and np.allclose(heightmap.cell_xy_m, (d, d), atol=1e-12)
+            ):
+                grid = heightmap
+            else:
+                grid = heightmap.resample(origin, (d, d), (self.nx, self.ny))
+            floor = self._base[self.interior_slice]
+            z = np.where(grid.valid, grid.z.astype(np.float64), floor)
+            self._height[self.interior_slice] = np.maximum(z, floor)
+        self._poured_m3 = 0.0
+        self._spilled_m3 = 0.0
+
+    # -- dynamics --------------------------------------------------------------------------
+
+    def pour(
+        self, impact_xy_m: tuple[float, float], volume_m3: float, duration_s: float = 0.0
+    ) -> PourResult:
+        """Add ``volume_m3`` of grain landing at cart-frame ``impact_xy_m``.
+
+        ``duration_s`` is the time over which that grain arrived; it sets the jostling
+        (σ·√duration). Grain landing outside the grid is all spilled.
+        """
+        xy = _finite("impact_xy_m", impact_xy_m, (2,))
+        volume = _non_negative("volume_m3", volume_m3)
+        duration = _non_negative("duration_s", duration_s)
+        impact = (float(xy[0]), float(xy[1]))
+        empty = np.zeros((0, 2)), np.zeros(0)
+        if volume == 0.0:
+            return PourResult(impact, 0.0, 0.0, 0.0, 0.0, *empty)
+        self._poured_m3 += volume
+        cell = self._cell_of(impact)
+        if cell is None:
+            self._spilled_m3 += volume
+            return PourResult(
+                impact, volume, 0.0, volume, 0.0, np.array([impact]), np.array([volume])
+            )
+        seed = cell[0] * self._full_shape[1] + cell[1]
+        flat = self._height.ravel()
+        vx, vy = self._exit_velocity[0], self._exit_velocity[1]
+        speed = math.hypot(vx, vy)
+        dir_x, dir_y = (vx / speed, vy / speed) if speed > 0.0 else (0.0, 0.0)
+        members, added, delta_h = pour_kernel(
+            flat,
+            self._interior_flat,
+            self._full_shape[1],
+            self._x0,
+            self._y0,
+            self.cell_m,
+            self.rim_z_m,
+            seed,
+            impact[0],
+            impact[1],
+            self._tan_front,
+            self._tan_back,
+            dir_x,
+            dir_y,
+            volume,
+        )
+        area = self.cell_m**2
+        ground = ~self._interior_flat[members] & (added > 0.0)
+        spill_idx = members[ground]
+        spill_cell_m3 = added[ground] * area
+        # The kernel's added thickness sums to the volume up to rounding; book the exact
+        # poured volume and split it by what the kernel put on the ground.
+        spilled = float(np.sum(spill_cell_m3))
+        self._spilled_m3 += spilled
+        if duration > 0.0:
+            self._jostle(self._jostle_sigma_m * math.sqrt(duration))
+        xs, ys = self._full_centres()
+        ii, jj = np.divmod(spill_idx, self._full_shape[1])
+        spill_xy = np.stack([xs[ii], ys[jj]], axis=1) if len(ii) else np.zeros((0, 2))
+        return PourResult(
+            impact, volume, volume - spilled, spilled, float(delta_h), spill_xy, spill_cell_m3
+        )
+
+    def step(
+        self, auger_xyz_m: tuple[float, float, float], flow_m3s: float, dt_s: float
+    ) -> PourResult:
+        """Advance by ``dt_s`` with the auger boot at cart-frame ``auger_xyz_m`` pouring
+        ``flow_m3s``: find where the stream (Eq. 3.2) first meets the surface, pour there."""
+        auger = _finite("auger_xyz_m", auger_xyz_m, (3,))
+        flow = _non_negative("flow_m3s", flow_m3s)
+        dt = float(_finite("dt_s", dt_s))
+        if dt <= 0.0:
+            raise ValueError(f"dt_s must be > 0 s, got {dt_s!r}")
+        impact = self.impact_point(auger)
+        if flow == 0.0:
+            return PourResult(impact, 0.0, 0.0, 0.0, 0.0, np.zeros((0, 2)), np.zeros(0))
+        return self.pour(impact, flow * dt, duration_s=dt)
+
+    def impact_point(
+        self, auger_xyz_m: tuple[float, float, float] | np.ndarray
+    ) -> tuple[float, float]:
+        """Where the grain stream from the boot first meets the surface (Eq. 3.2), cart-frame
+        (x, y) m. Walls stop the stream at rim height; the grain then lands on the side it
+        came from. Past the grid the ground is flat at the ground height."""
+        a = _finite("auger_xyz_m", auger_xyz_m, (3,))
+        vx, vy, vz = (float(v) for v in self._exit_velocity)
+        g = GRAVITY_MPS2
+        # The stream can fall no lower than the ground: sample until it gets there.
+        drop = a[2] - min(self.ground_z_m, float(np.min(self._height)))
+        if drop <= 0.0:
+            return (float(a[0]), float(a[1]))
+        t_end = (vz + math.sqrt(vz * vz + 2.0 * g * drop)) / g
+        speed = math.hypot(vx, vy)
+        n = max(2, math.ceil(speed * t_end * _TRAJECTORY_SAMPLES_PER_CELL / self.cell_m) + 1)
+        t = np.linspace(0.0, t_end, n)
+        x = a[0] + vx * t
+        y = a[1] + vy * t
+        z = a[2] + vz * t - 0.5 * g * t * t
+        surface, in_wall = self._surface_at(x, y)
+        below = np.flatnonzero(z <= surface)
+        hit = int(below[0]) if len(below) else n - 1
+        if hit == 0:
+            return (float(x[0]), float(y[0]))
+        if in_wall[hit]:
+            # Stopped by a wall: the grain drops on the approach side.
+            before = np.flatnonzero(~in_wall[:hit])
+            k = int(before[-1]) if len(before) else 0
+            return (float(x[k]), float(y[k]))
+        # Refine inside the last interval: z(t) = surface height of the hit cell.
+        h = surface[hit]
+        disc = vz * vz + 2.0 * g * (a[2] - h)
+        t_hit = (vz + math.sqrt(max(disc, 0.0))) / g
+        t_hit = min(max(t_hit, t[hit - 1]), t[hit])
+        return (float(a[0] + vx * t_hit), float(a[1] + vy * t_hit))
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _cell_of(self, xy: tuple[float, float]) -> tuple[int, int] | None:
+        i = math.floor((xy[0] - self._x0) / self.cell_m + 0.5)
+        j = math.floor((xy[1] - self._y0) / self.cell_m + 0.5)
+        nxf, nyf = self._full_shape
+        if 0 <= i < nxf and 0 <= j < nyf:
+            return (i, j)
+        return None
+
+    def _surface_at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Surface height under points (grid cells, wall tops, ground beyond the grid)."""
+        i = np.floor((x - self._x0) / self.cell_m + 0.5).astype(np.int64)
+        j = np.floor((y - self._y0) / self.cell_m + 0.5).astype(np.int64)
+        nxf, nyf = self._full_shape
+        inside = (i >= 0) & (i < nxf) & (j >= 0) & (j < nyf)
+        surface = np.full(x.shape, self.ground_z_m)
+        surface[inside] = self._height[i[inside], j[inside]]
+        hx, hy = self._half_inner
+        w = self._wall_m
+        ax, ay = np.abs(x), np.abs(y)
+        in_wall = (ax <= hx + w) & (ay <= hy + w) & ((ax > hx) | (ay > hy))
+        surface[in_wall] = np.maximum(surface[in_wall], self.rim_z_m)
+        return surface, in_wall
+
+    def _jostle(self, sigma_m: float) -> None:
+        sigma_cells = sigma_m / self.cell_m
+        if sigma_cells < _MIN_JOSTLE_SIGMA_CELLS:
+            return
+        inner = self.interior_slice
+        thickness = self._height[inner] - self._base[inner]
+        # Half-sample reflection makes the filter matrix symmetric with unit row sums, so
+        # its columns also sum to one: no grain is lost or made at the walls.
+        smoothed = ndimage.gaussian_filter(thickness, sigma_cells, mode="reflect")
+        self._height[inner] = self._base[inner] + np.maximum(smoothed, 0.0)

@@ -1,0 +1,153 @@
+"""Heightmaps on regular grids in the cart frame, and the IPM grid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.constants import BUSHEL_M3
+
+#: The IPM reports a 32 × 18 grid over the cart interior: 32 cells along the cart, 18
+#: across (seed section 5.2.1).
+IPM_GRID_SHAPE = (32, 18)
+
+
+@dataclass(frozen=True, eq=False)
+class Heightmap:
+    """A surface height grid in the cart frame.
+
+    Attributes
+    ----------
+    origin_xy_m:
+        Cart-frame (x, y) of the centre of cell (0, 0), m.
+    cell_xy_m:
+        Cell size along x and along y, m (both > 0).
+    z:
+        (nx, ny) float32, surface height in the cart frame, m; NaN where not valid.
+        Index i runs along x (cart length), j along y (cart width).
+    valid:
+        (nx, ny) bool, True where ``z`` holds a height.
+    """
+
+    origin_xy_m: tuple[float, float]
+    cell_xy_m: tuple[float, float]
+    z: np.ndarray
+    valid: np.ndarray
+
+    def __post_init__(self) -> None:
+        z = np.asarray(self.z, dtype=np.float32)
+        valid = np.asarray(self.valid, dtype=bool)
+        if z.ndim != 2 or valid.shape != z.shape:
+            raise ValueError(
+                f"Heightmap z must be 2-D and valid the same shape, got z {z.shape} "
+                f"and valid {valid.shape}"
+            )
+        if not all(np.isfinite(c) and c > 0 for c in self.cell_xy_m):
+            raise ValueError(f"Heightmap cell_xy_m must be positive, got {self.cell_xy_m}")
+        if not np.all(np.isfinite(z[valid])):
+            raise ValueError("Heightmap z must be finite wherever valid is True")
+        z = np.where(valid, z, np.float32(np.nan)).astype(np.float32)
+        z.setflags(write=False)
+        valid = valid.copy()
+        valid.setflags(write=False)
+        object.__setattr__(self, "z", z)
+        object.__setattr__(self, "valid", valid)
+        object.__setattr__(
+            self, "origin_xy_m", (float(self.origin_xy_m[0]), float(self.origin_xy_m[1]))
+        )
+        object.__setattr__(self, "cell_xy_m", (float(self.cell_xy_m[0]), float(self.cell_xy_m[1])))
+
+    @classmethod
+    def covering(
+        cls, length_m: float, width_m: float, shape: tuple[int, int], z: np.ndarray | None = None
+    ) -> Heightmap:
+        """A grid of ``shape`` cells tiling the rectangle |x| <= L/2, |y| <= W/2 exactly."""
+        nx, ny = shape
+        cell = (length_m / nx, width_m / ny)
+        origin = (-0.5 * length_m + 0.5 * cell[0], -0.5 * width_m + 0.5 * cell[1])
+        if z is None:
+            return cls(origin, cell, np.full(shape, np.nan, np.float32), np.zeros(shape, bool))
+        z = np.asarray(z, dtype=np.float32)
+        return cls(origin, cell, z, np.isfinite(z))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(nx, ny)."""
+        return self.z.shape  # type: ignore[return-value]
+
+    @property
+    def cell_area_m2(self) -> float:
+        return self.cell_xy_m[0] * self.cell_xy_m[1]
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-centre coordinates: x (nx,) and y (ny,) float64, m in the cart frame."""
+        nx, ny = self.shape
+        x = self.origin_xy_m[0] + self.cell_xy_m[0] * np.arange(nx)
+        y = self.origin_xy_m[1] + self.cell_xy_m[1] * np.arange(ny)
+        return x, y
+
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) of the cell edges, m."""
+        nx, ny = self.shape
+        x0 = self.origin_xy_m[0] - 0.5 * self.cell_xy_m[0]
+        y0 = self.origin_xy_m[1] - 0.5 * self.cell_xy_m[1]
+        return x0, x0 + nx * self.cell_xy_m[0], y0, y0 + ny * self.cell_xy_m[1]
+
+    def volume_m3(self, base_z: np.ndarray | float = 0.0) -> float:
+        """Volume between ``base_z`` (scalar or (nx, ny) m) and the surface over valid
+        cells, m³ (negative thickness counts negative)."""
+        thickness = np.asarray(self.z, np.float64) - np.asarray(base_z, np.float64)
+        return float(np.sum(np.where(self.valid, thickness, 0.0)) * self.cell_area_m2)
+
+    def volume_bu(self, base_z: np.ndarray | float = 0.0) -> float:
+        """As :meth:`volume_m3`, in US bushels."""
+        return self.volume_m3(base_z) / BUSHEL_M3
+
+    def resample(
+        self,
+        origin_xy_m: tuple[float, float],
+        cell_xy_m: tuple[float, float],
+        shape: tuple[int, int],
+        min_coverage: float = 0.5,
+    ) -> Heightmap:
+        """Area-weighted mean onto another grid.
+
+        Each target cell takes the mean of the valid source area it overlaps, weighted by
+        overlap area; it is valid when valid source cells cover at least ``min_coverage``
+        of it.
+        """
+        x_lo, _, y_lo, _ = self.extent_m()
+        wx = _overlap_weights(
+            x_lo, self.cell_xy_m[0], self.shape[0], origin_xy_m[0], cell_xy_m[0], shape[0]
+        )
+        wy = _overlap_weights(
+            y_lo, self.cell_xy_m[1], self.shape[1], origin_xy_m[1], cell_xy_m[1], shape[1]
+        )
+        valid = self.valid.astype(np.float64)
+        z = np.where(self.valid, self.z.astype(np.float64), 0.0)
+        area = wx @ valid @ wy.T
+        summed = wx @ z @ wy.T
+        target_area = cell_xy_m[0] * cell_xy_m[1]
+        ok = area >= min_coverage * target_area * (1.0 - 1e-9)
+        out = np.full(shape, np.nan)
+        out[ok] = summed[ok] / area[ok]
+        return Heightmap(origin_xy_m, cell_xy_m, out.astype(np.float32), ok)
+
+    def to_ipm_grid(self, length_m: float, width_m: float, min_coverage: float = 0.5) -> Heightmap:
+        """The 32 × 18 IPM grid tiling the cart interior (``length_m`` × ``width_m``),
+        heights in the cart frame (not yet rim-relative)."""
+        target = Heightmap.covering(length_m, width_m, IPM_GRID_SHAPE)
+        return self.resample(target.origin_xy_m, target.cell_xy_m, IPM_GRID_SHAPE, min_coverage)
+
+
+def _overlap_weights(
+    src_lo: float, src_cell: float, n_src: int, dst_origin: float, dst_cell: float, n_dst: int
+) -> np.ndarray:
+    """(n_dst, n_src) float64: length of overlap of each target interval with each source
+    interval along one axis, m."""
+    s0 = src_lo + src_cell * np.arange(n_src)
+    d0 = dst_origin - 0.5 * dst_cell + dst_cell * np.arange(n_dst)
+    lo = np.maximum(d0[:, None], s0[None, :])
+    hi = np.minimum(d0[:, None] + dst_cell, s0[None, :] + src_cell)
+    return np.clip(hi - lo, 0.0, None)
