@@ -133,6 +133,10 @@ class GrainFillModel:
         alpha = math.radians(grain.angle_of_repose_deg)
         self._tan_front = math.tan(alpha)
         self._tan_back = math.tan(grain.back_pile_lambda * alpha)
+        # Horizontal direction of the stream: the back of the pile (Eq. 3.3) faces it.
+        vx, vy = float(self._exit_velocity[0]), float(self._exit_velocity[1])
+        speed = math.hypot(vx, vy)
+        self._stream_dir = (vx / speed, vy / speed) if speed > 0.0 else (0.0, 0.0)
 
         self.nx = max(1, round(cart.length_m / d))
         self.ny = max(1, round(cart.width_m / d))
@@ -262,26 +266,7 @@ class GrainFillModel:
             )
         seed = cell[0] * self._full_shape[1] + cell[1]
         flat = self._height.ravel()
-        vx, vy = self._exit_velocity[0], self._exit_velocity[1]
-        speed = math.hypot(vx, vy)
-        dir_x, dir_y = (vx / speed, vy / speed) if speed > 0.0 else (0.0, 0.0)
-        members, added, delta_h = pour_kernel(
-            flat,
-            self._interior_flat,
-            self._full_shape[1],
-            self._x0,
-            self._y0,
-            self.cell_m,
-            self.rim_z_m,
-            seed,
-            impact[0],
-            impact[1],
-            self._tan_front,
-            self._tan_back,
-            dir_x,
-            dir_y,
-            volume,
-        )
+        members, added, delta_h = self._pour_cells(flat, seed, impact, volume)
         area = self.cell_m**2
         ground = ~self._interior_flat[members] & (added > 0.0)
         spill_idx = members[ground]
@@ -352,6 +337,30 @@ class GrainFillModel:
         return (float(a[0] + vx * t_hit), float(a[1] + vy * t_hit))
 
     # -- helpers ---------------------------------------------------------------------------
+
+    def _pour_cells(
+        self, flat: np.ndarray, seed: int, impact: tuple[float, float], volume_m3: float
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """One pour on the flattened full grid ``flat`` ((NX·NY,) float64 m, updated in
+        place) from flat cell ``seed``; returns (members (n,) int64 flat indices of the
+        flowing region, added (n,) float64 thickness each received in m, Δh in m)."""
+        return pour_kernel(
+            flat,
+            self._interior_flat,
+            self._full_shape[1],
+            self._x0,
+            self._y0,
+            self.cell_m,
+            self.rim_z_m,
+            seed,
+            impact[0],
+            impact[1],
+            self._tan_front,
+            self._tan_back,
+            self._stream_dir[0],
+            self._stream_dir[1],
+            volume_m3,
+        )
 
     def _cell_of(self, xy: tuple[float, float]) -> tuple[int, int] | None:
         i = math.floor((xy[0] - self._x0) / self.cell_m + 0.5)
