@@ -1,1 +1,1 @@
-"""grainsim package."""
+"""The grainsim application: command line and jobs."""

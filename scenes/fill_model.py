@@ -69,13 +69,23 @@ def _finite(name: str, value: object, shape: tuple[int, ...] | None = None) -> n
     arr = np.asarray(value, dtype=np.float64)
     if shape is not None and arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
 
 
+def _scalar(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
 def _non_negative(name: str, value: float) -> float:
-    v = float(_finite(name, value))
+    v = _scalar(name, value)
     if v < 0.0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return v
@@ -110,7 +120,7 @@ class GrainFillModel:
         jostle_sigma_m: float | None = None,
         exit_velocity_mps: tuple[float, float, float] = (0.0, 1.5, -2.0),
     ) -> None:
-        d = float(_finite("cell_m", cell_m))
+        d = _scalar("cell_m", cell_m)
         if not CELL_RANGE_M[0] <= d <= CELL_RANGE_M[1]:
             raise ValueError(
                 f"cell_m must be in [{CELL_RANGE_M[0]}, {CELL_RANGE_M[1]}] m, got {cell_m!r}"
@@ -163,6 +173,7 @@ class GrainFillModel:
         self._height = base.copy()
         self._poured_m3 = 0.0
         self._spilled_m3 = 0.0
+        self._jostle_weights: dict[float, np.ndarray] = {}
 
     # -- grid geometry -------------------------------------------------------------------
 
@@ -291,10 +302,10 @@ class GrainFillModel:
         ``flow_m3s``: find where the stream (Eq. 3.2) first meets the surface, pour there."""
         auger = _finite("auger_xyz_m", auger_xyz_m, (3,))
         flow = _non_negative("flow_m3s", flow_m3s)
-        dt = float(_finite("dt_s", dt_s))
+        dt = _scalar("dt_s", dt_s)
         if dt <= 0.0:
             raise ValueError(f"dt_s must be > 0 s, got {dt_s!r}")
-        impact = self.impact_point(auger)
+        impact = self._impact_point(auger)
         if flow == 0.0:
             return PourResult(impact, 0.0, 0.0, 0.0, 0.0, np.zeros((0, 2)), np.zeros(0))
         return self.pour(impact, flow * dt, duration_s=dt)
@@ -305,7 +316,9 @@ class GrainFillModel:
         """Where the grain stream from the boot first meets the surface (Eq. 3.2), cart-frame
         (x, y) m. Walls stop the stream at rim height; the grain then lands on the side it
         came from. Past the grid the ground is flat at the ground height."""
-        a = _finite("auger_xyz_m", auger_xyz_m, (3,))
+        return self._impact_point(_finite("auger_xyz_m", auger_xyz_m, (3,)))
+
+    def _impact_point(self, a: np.ndarray) -> tuple[float, float]:
         vx, vy, vz = (float(v) for v in self._exit_velocity)
         g = GRAVITY_MPS2
         # The stream can fall no lower than the ground: sample until it gets there.
@@ -393,5 +406,18 @@ class GrainFillModel:
         thickness = self._height[inner] - self._base[inner]
         # Half-sample reflection makes the filter matrix symmetric with unit row sums, so
         # its columns also sum to one: no grain is lost or made at the walls.
-        smoothed = ndimage.gaussian_filter(thickness, sigma_cells, mode="reflect")
+        weights = self._jostle_weights.get(sigma_cells)
+        if weights is None:
+            weights = _gaussian_weights(sigma_cells)
+            self._jostle_weights[sigma_cells] = weights
+        smoothed = ndimage.correlate1d(thickness, weights, axis=0, mode="reflect")
+        smoothed = ndimage.correlate1d(smoothed, weights, axis=1, mode="reflect")
         self._height[inner] = self._base[inner] + np.maximum(smoothed, 0.0)
+
+
+def _gaussian_weights(sigma_cells: float) -> np.ndarray:
+    """Normalised 1-D Gaussian (Eq. 3.9, separable) truncated at 4 σ, in cells."""
+    radius = max(1, math.ceil(4.0 * sigma_cells))
+    offsets = np.arange(-radius, radius + 1, dtype=np.float64)
+    weights = np.exp(-0.5 * (offsets / sigma_cells) ** 2)
+    return weights / weights.sum()

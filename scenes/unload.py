@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +31,7 @@ class AugerPath:
 
     def __post_init__(self) -> None:
         times = [w[0] for w in self.waypoints]
-        if not self.waypoints or any(b < a for a, b in zip(times, times[1:], strict=False)):
+        if not self.waypoints or any(b < a for a, b in itertools.pairwise(times)):
             raise ValueError(
                 f"waypoints must be a non-empty list of (t_s, x_m) with t_s non-decreasing, "
                 f"got {self.waypoints!r}"

@@ -1,0 +1,96 @@
+"""``grainsim`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from grainsim import report
+from scenes import ScenarioError, load_scenario
+from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
+
+#: Exit status for bad input (a file or argument that does not validate).
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(ValueError):
+    """A bad command-line argument; reported as one line, exit status 2."""
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.file)
+    report.info(
+        f"{args.file}: ok: scenario {scenario.name!r}, cart {scenario.cart.name}, "
+        f"combine {scenario.combine.name}, tractor {scenario.tractor.name}, "
+        f"grain {scenario.grain.name}, {scenario.duration_s:g} s"
+    )
+    return 0
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    rows = [("scenario", name, preset_summary(None, name)) for name in preset_names()]
+    for section in PRESET_SECTIONS:
+        rows += [(section, name, preset_summary(section, name)) for name in preset_names(section)]
+    report.table(("kind", "name", "summary"), rows)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from grainsim.demo import run_fill_demo, write_fill_demo
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    model, series, metrics = run_fill_demo(scenario)
+    written = write_fill_demo(out, model, series, metrics)
+    report.table(
+        ("poured bu", "in cart bu", "spilled bu", "spill onset s", "mass error", "real-time ×"),
+        [
+            (
+                round(metrics["poured_bu"], 1),
+                round(metrics["in_cart_bu"], 1),
+                round(metrics["spilled_bu"], 1),
+                metrics["spill_onset_s"],
+                f"{metrics['volume_error_rel']:.1e}",
+                round(metrics["realtime_factor"], 1),
+            )
+        ],
+    )
+    for path in written:
+        report.info(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="grainsim",
+        description="Synthetic perception data and IPM evaluation for automatic grain unloading.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("validate", help="check a scenario file")
+    p.add_argument("file", help="scenario YAML file or scenario preset name")
+    p.set_defaults(func=_cmd_validate)
+    p = sub.add_parser("presets", help="list the presets, one line each")
+    p.set_defaults(func=_cmd_presets)
+    p = sub.add_parser("demo", help="run the grain fill model on a scenario's unload")
+    p.add_argument("scenario", nargs="?", default="default", help="scenario file or preset")
+    p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``grainsim`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ScenarioError, UsageError) as exc:
+        report.error(str(exc))
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+"""The one place the command line talks to the user."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+
+def info(message: str) -> None:
+    """A line of normal output on stdout."""
+    sys.stdout.write(f"{message}\n")
+
+
+def error(message: str) -> None:
+    """A one-line error on stderr."""
+    sys.stderr.write(f"grainsim: error: {message}\n")
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
+    """A plain aligned table on stdout."""
+    cells = [[str(h) for h in headers]] + [[_fmt(v) for v in row] for row in rows]
+    widths = [max(len(r[c]) for r in cells) for c in range(len(headers))]
+    for k, row in enumerate(cells):
+        info("  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip())
+        if k == 0:
+            info("  ".join("-" * w for w in widths))
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
