@@ -2,7 +2,7 @@ summary: "Parker 1348: 8.5 m x 3.5 m inside (seed 3.1.3), hopper floor, about 1,
 name: Parker 1348
 length_m: 8.5            # seed section 3.1.3
 width_m: 3.5             # seed section 3.1.3
-depth_m: 1.85            # chosen: lowest floor point to rim; with the floor below gives ~1,300 bu struck
+depth_m: 1.85            # chosen: lowest floor point to rim; with the floor below, ~1,410 bu struck
 floor:
   kind: hopper           # chosen: grain carts slope their floor toward a central trough
   side_slope_deg: 20.0   # chosen
