@@ -1,7 +1,26 @@
 """The world and how it moves: specs, scenarios, the grain fill model, Machine Sync."""
 
 from scenes.fill_model import GrainFillModel, PourResult
+from scenes.gnss import (
+    AntennaState,
+    GnssFix,
+    GnssPair,
+    GnssPairConfig,
+    GnssReceiver,
+    GnssReceiverConfig,
+    boot_in_tractor_frame,
+    extrapolate_fix,
+    relative_vector,
+)
 from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
+from scenes.machine_sync import (
+    PLANT_COEFFICIENTS,
+    PLANT_NAMES,
+    MachineSync,
+    MachineSyncParams,
+    commanded_location_estimate,
+    step_response,
+)
 from scenes.scenario import (
     FillSettings,
     InitialFill,
@@ -15,21 +34,36 @@ from scenes.unload import AugerPath, UnloadResult, simulate_unload
 
 __all__ = [
     "IPM_GRID_SHAPE",
+    "PLANT_COEFFICIENTS",
+    "PLANT_NAMES",
+    "AntennaState",
     "AugerPath",
     "CartSpec",
     "CombineSpec",
     "FillSettings",
     "FloorSpec",
+    "GnssFix",
+    "GnssPair",
+    "GnssPairConfig",
+    "GnssReceiver",
+    "GnssReceiverConfig",
     "GrainFillModel",
     "GrainSpec",
     "Heightmap",
     "InitialFill",
+    "MachineSync",
+    "MachineSyncParams",
     "PourResult",
     "Scenario",
     "ScenarioError",
     "TractorSpec",
     "UnloadResult",
+    "boot_in_tractor_frame",
+    "commanded_location_estimate",
+    "extrapolate_fix",
     "load_scenario",
     "preset_names",
+    "relative_vector",
     "simulate_unload",
+    "step_response",
 ]

@@ -65,7 +65,7 @@ FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class VehicleState:
+class AntennaState:
     """True state of a vehicle's GNSS antenna (on the ground) in the local frame ``L``.
 
     ``x_m`` north and ``y_m`` west, m; ``heading_rad`` compass bearing, rad;
@@ -89,7 +89,7 @@ class VehicleState:
 
 @dataclass(frozen=True)
 class GnssFix:
-    """One GNSS fix: time ``t_s`` (s) and a (noisy) :class:`VehicleState`'s fields."""
+    """One GNSS fix: time ``t_s`` (s) and a (noisy) :class:`AntennaState`'s fields."""
 
     t_s: float
     x_m: float
@@ -238,8 +238,10 @@ def boot_in_tractor_frame(
     for name, v in (("r_combine_tractor_m", r_ct), ("boot_in_combine_m", boot_c)):
         if v.shape[-1:] != (2,):
             raise ValueError(f"`{name}` must have shape (..., 2), got {v.shape}")
-    r_world_t = rotation_world_to_vehicle(heading_tractor_rad)
-    r_c_t = rotation_combine_to_tractor(heading_tractor_rad, heading_combine_rad)
+    theta_t = _finite_array("heading_tractor_rad", heading_tractor_rad)
+    theta_c = _finite_array("heading_combine_rad", heading_combine_rad)
+    r_world_t = _rotation(theta_t)
+    r_c_t = _rotation(theta_t - theta_c)
     return np.einsum("...ij,...j->...i", r_world_t, -r_ct) + np.einsum(
         "...ij,...j->...i", r_c_t, boot_c
     )
@@ -296,7 +298,7 @@ class GnssReceiver:
         """The most recent fix, or ``None`` before the first."""
         return self._last_fix
 
-    def poll(self, t_s: float, truth: VehicleState) -> GnssFix | None:
+    def poll(self, t_s: float, truth: AntennaState) -> GnssFix | None:
         """A new fix if ``t_s`` (s, non-decreasing between calls) reached an epoch."""
         t = _finite("t_s", t_s)
         if t < self._last_poll_s:
@@ -357,7 +359,7 @@ class GnssPair:
         return self._config
 
     def poll(
-        self, t_s: float, combine: VehicleState, tractor: VehicleState
+        self, t_s: float, combine: AntennaState, tractor: AntennaState
     ) -> tuple[GnssFix | None, GnssFix | None]:
         """Poll both receivers with the true states at ``t_s``; new fixes (or ``None``)."""
         return self.combine.poll(t_s, combine), self.tractor.poll(t_s, tractor)
