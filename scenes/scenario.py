@@ -31,10 +31,11 @@ from scenes.fill_model import CELL_RANGE_M, GrainFillModel
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec, bounds
 from scenes.unload import AugerPath
+from scenes.world import CameraSpec, DustSpec, LightingSpec, Timeline, WorldState
 
 PRESET_DIR = Path(__file__).parent / "presets"
 #: Spec sections that can name a preset from ``presets/<section>/``.
-PRESET_SECTIONS = ("cart", "combine", "tractor", "grain")
+PRESET_SECTIONS = ("cart", "combine", "tractor", "grain", "lighting")
 #: Keys a preset or scenario file may carry that are not part of the spec.
 _META_KEYS = ("summary",)
 
@@ -80,7 +81,33 @@ class Scenario:
     initial_fill: InitialFill = field(default_factory=InitialFill)
     fill: FillSettings = field(default_factory=FillSettings)
     unload: AugerPath = field(default_factory=AugerPath)
+    ground_speed_mps: float = field(default=1.788, metadata=bounds(0.0, 10.0, unit="m/s"))
+    lighting: LightingSpec = field(default_factory=LightingSpec)
+    dust: DustSpec = field(default_factory=DustSpec)
+    cameras: tuple[CameraSpec, ...] = ()
     source: str = ""
+
+    def camera(self, name: str | None = None) -> CameraSpec:
+        """The camera called ``name`` (the first camera when None)."""
+        if not self.cameras:
+            raise ScenarioError(f"{self.source or '<scenario>'}: cameras: the scenario has none")
+        if name is None:
+            return self.cameras[0]
+        for cam in self.cameras:
+            if cam.name == name:
+                return cam
+        names = [c.name for c in self.cameras]
+        hint = difflib.get_close_matches(name, names, n=1)
+        did = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ScenarioError(
+            f"{self.source or '<scenario>'}: no camera named {name!r} "
+            f"(cameras: {', '.join(names)}){did}"
+        )
+
+    def world_at(self, t_s: float) -> WorldState:
+        """The world at ``t_s`` (runs the plants from t = 0; use :class:`Timeline` for a
+        sequence of times)."""
+        return Timeline(self).world_at(t_s)
 
     def fill_model(
         self, cell_m: float | None = None, jostle_sigma_m: float | None = None

@@ -37,6 +37,12 @@ class AugerPath:
                 f"got {self.waypoints!r}"
             )
 
+    def boot_xy_m(self, t_s: float) -> tuple[float, float]:
+        """Cart-frame boot (x, y) at time ``t_s``, m."""
+        ts = np.array([w[0] for w in self.waypoints])
+        xs = np.array([w[1] for w in self.waypoints])
+        return (float(np.interp(t_s, ts, xs)), self.boot_y_m)
+
     def boot_xyz_m(self, t_s: float) -> tuple[float, float, float]:
         """Cart-frame boot position at time ``t_s``, m."""
         ts = np.array([w[0] for w in self.waypoints])

@@ -1,1 +1,5 @@
-"""sensors package."""
+"""Cameras, stereo rig, LiDAR, image formation and lens effects."""
+
+from sensors.camera import PinholeCamera
+
+__all__ = ["PinholeCamera"]

@@ -22,3 +22,21 @@ unload:
   flow_bu_s: 3.8     # seed section 3.1.3
   start_s: 0.0
   stop_s: 384.0
+ground_speed_mps: 1.788   # 4 mph (seed section 5.2.3, scenario A)
+lighting: day
+dust:
+  density_per_m3: 0.0
+  cloud_radius_m: 1.2
+  particle_size_m: 0.012
+cameras:
+  - name: ipm                 # the IPM stereo camera on the auger (seed 5.2.1)
+    mount: {kind: auger, along_tube: 0.6, radial_deg: 0.0, pitch_deg: 30.0}
+    width_px: 1280
+    height_px: 720
+    hfov_deg: 130.0           # seed / DESIGN.md: IPM 130 deg horizontal field of view
+    baseline_m: 0.20          # seed / DESIGN.md: 20 cm baseline
+  - name: chase               # an overview from behind and above the combine
+    mount: {kind: combine, xyz_m: [-14.0, 3.5, 9.0], yaw_deg: 14.0, pitch_deg: 28.0}
+    width_px: 1280
+    height_px: 720
+    hfov_deg: 70.0

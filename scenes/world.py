@@ -1,0 +1,234 @@
+"""The world at an instant: vehicle poses, the grain surface, the stream, light and dust.
+
+:class:`WorldState` is passive data that every renderer and sensor reads; nothing here
+knows how it is drawn. :class:`Timeline` produces it for any time of a scenario by
+running the plants (the grain fill model along the scenario's unload).
+
+Placement (world frame W: x along travel, y left, z up, ground z = 0): the combine's GNSS
+antenna moves along the x axis at the scenario's ground speed. The auger boot sits
+``auger_reach_m`` to the combine's left and ``boot_forward_m`` ahead of the antenna, and
+``boot_height_m`` above the cart's lowest floor point. The cart runs on the combine's left
+so that the boot is at the unload path's cart-frame (x, y); the tractor's antenna is
+``antenna_to_cart_centre_m`` ahead of the cart's centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from scenes.heightmap import Heightmap
+from scenes.specs import CartSpec, CombineSpec, TractorSpec, bounds
+
+if TYPE_CHECKING:
+    from scenes.fill_model import GrainFillModel
+    from scenes.scenario import Scenario
+
+LightingKind = Literal["day", "overcast_rain", "night", "dusk_dust"]
+
+
+@dataclass(frozen=True)
+class LightingSpec:
+    """Light of the scene; every parameter is continuous.
+
+    ``kind`` picks the light model: ``day`` (sun with shadows plus sky ambient),
+    ``overcast_rain`` (diffuse sky only, distance fog), ``night`` (no sun: the combine's
+    headlights, the auger light and the tractor's lights as spot lights), ``dusk_dust``
+    (a low sun, placed by ``sun_azimuth_deg``, far brighter than the lit cart). Radiances
+    are relative linear units (a white diffuse surface facing a sun of 1.0 reads 1.0).
+    Sun azimuth is measured in the world frame from +x (travel) toward +y (left).
+    """
+
+    kind: LightingKind = "day"
+    sun_azimuth_deg: float = field(default=135.0, metadata=bounds(-360.0, 360.0, unit="deg"))
+    sun_elevation_deg: float = field(default=45.0, metadata=bounds(-90.0, 90.0, unit="deg"))
+    sun_radiance: float = field(default=1.0, metadata=bounds(0.0, 1e4))
+    sky_radiance: float = field(default=0.25, metadata=bounds(0.0, 1e3))
+    fog_density_per_m: float = field(default=0.0, metadata=bounds(0.0, 1.0, unit="1/m"))
+    lamp_radiance: float = field(default=0.0, metadata=bounds(0.0, 1e4))
+    lamp_cone_deg: float = field(default=35.0, metadata=bounds(1.0, 89.0, unit="deg"))
+
+    def sun_direction_world(self) -> np.ndarray:
+        """(3,) float64 unit vector from the scene toward the sun, world frame."""
+        az = math.radians(self.sun_azimuth_deg)
+        el = math.radians(self.sun_elevation_deg)
+        return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+@dataclass(frozen=True)
+class DustSpec:
+    """Airborne dust raised where the stream lands (only while the auger pours)."""
+
+    density_per_m3: float = field(default=0.0, metadata=bounds(0.0, 1e5, unit="1/m³"))
+    cloud_radius_m: float = field(default=1.2, metadata=bounds(0.05, 10.0, unit="m"))
+    particle_size_m: float = field(default=0.012, metadata=bounds(1e-4, 0.2, unit="m"))
+
+
+@dataclass(frozen=True)
+class MountSpec:
+    """Where a sensor sits.
+
+    ``auger``: on the unloading auger tube, ``along_tube`` from the pivot (0) to the boot
+    (1), ``radial_deg`` around the tube (0 = on top), looking along the tube's downward
+    normal, then trimmed by ``pitch_deg`` / ``yaw_deg``. ``combine``, ``cart``, ``world``:
+    at ``xyz_m`` in that frame with yaw/pitch/roll ``yaw_deg``, ``pitch_deg``, ``roll_deg``
+    of the optical axis from that frame's +x (pitch positive looks down).
+    """
+
+    kind: Literal["auger", "combine", "cart", "world"] = "auger"
+    along_tube: float = field(default=0.6, metadata=bounds(0.0, 1.0))
+    radial_deg: float = field(default=0.0, metadata=bounds(-180.0, 180.0, unit="deg"))
+    xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_deg: float = field(default=0.0, metadata=bounds(-360.0, 360.0, unit="deg"))
+    pitch_deg: float = field(default=0.0, metadata=bounds(-90.0, 90.0, unit="deg"))
+    roll_deg: float = field(default=0.0, metadata=bounds(-180.0, 180.0, unit="deg"))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole camera (or the left camera of a stereo rig when ``baseline_m`` > 0)."""
+
+    name: str = "camera"
+    mount: MountSpec = field(default_factory=MountSpec)
+    width_px: int = field(default=1280, metadata=bounds(8, 8192, unit="px"))
+    height_px: int = field(default=720, metadata=bounds(8, 8192, unit="px"))
+    hfov_deg: float = field(default=90.0, metadata=bounds(1.0, 170.0, unit="deg"))
+    baseline_m: float = field(default=0.0, metadata=bounds(0.0, 2.0, unit="m"))
+
+
+@dataclass(frozen=True, eq=False)
+class WorldState:
+    """Everything needed to draw time ``t_s``.
+
+    Attributes
+    ----------
+    T_world_combine, T_world_tractor, T_world_cart:
+        (4, 4) float64 poses (frame → world), m.
+    auger_pivot_world_m, boot_world_m:
+        (3,) float64 ends of the unloading auger tube in the world frame, m.
+    grain:
+        Grain surface over the cart interior (cart frame, m).
+    flow_m3s:
+        Auger flow, m³/s (0 = auger off).
+    exit_velocity_cart_mps:
+        (3,) float64 grain velocity leaving the boot, cart frame, m/s.
+    impact_xy_m:
+        Where the stream meets the surface, cart frame, m.
+    seed:
+        Seed for anything drawn at random in this frame (stream and dust particles).
+    """
+
+    t_s: float
+    cart: CartSpec
+    combine: CombineSpec
+    tractor: TractorSpec
+    T_world_combine: np.ndarray
+    T_world_tractor: np.ndarray
+    T_world_cart: np.ndarray
+    auger_pivot_world_m: np.ndarray
+    boot_world_m: np.ndarray
+    grain: Heightmap
+    flow_m3s: float
+    exit_velocity_cart_mps: np.ndarray
+    impact_xy_m: tuple[float, float]
+    lighting: LightingSpec
+    dust: DustSpec
+    seed: int
+
+    @property
+    def auger_on(self) -> bool:
+        return self.flow_m3s > 0.0
+
+
+def translation(xyz: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+    """(4, 4) float64 pure translation."""
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+class Timeline:
+    """World states of a scenario over time, driven by the grain fill model.
+
+    Times must be asked in any order; asking for an earlier time than the last one
+    replays from t = 0 (the model is deterministic, so the answer is the same).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self._model: GrainFillModel | None = None
+        self._t_s = 0.0
+        self._steps = 0
+
+    def _restart(self) -> GrainFillModel:
+        self._model = self.scenario.fill_model()
+        self._t_s = 0.0
+        self._steps = 0
+        return self._model
+
+    def world_at(self, t_s: float) -> WorldState:
+        """The world at ``t_s`` seconds (0 <= t_s <= duration)."""
+        s = self.scenario
+        if not (math.isfinite(t_s) and 0.0 <= t_s <= s.duration_s):
+            raise ValueError(f"t_s must be in [0, {s.duration_s:g}] s, got {t_s!r}")
+        dt = s.fill.dt_s
+        target_steps = math.floor(t_s / dt + 1e-9)
+        model = self._model
+        if model is None or target_steps < self._steps:
+            model = self._restart()
+        while self._steps < target_steps:
+            t0 = self._steps * dt
+            model.step(self._boot_cart(t0), s.unload.flow_m3s(t0), dt)
+            self._steps += 1
+        return self._state(t_s, model)
+
+    def _boot_cart(self, t_s: float) -> tuple[float, float, float]:
+        x, y = self.scenario.unload.boot_xy_m(t_s)
+        return (x, y, self.scenario.combine.boot_height_m)
+
+    def _state(self, t_s: float, model: GrainFillModel) -> WorldState:
+        s = self.scenario
+        combine, cart, tractor = s.combine, s.cart, s.tractor
+        T_world_combine = translation((s.ground_speed_mps * t_s, 0.0, 0.0))
+        boot_combine = np.array(
+            [
+                combine.boot_forward_m,
+                combine.auger_reach_m,
+                cart.floor_height_m + combine.boot_height_m,
+            ]
+        )
+        boot_world = T_world_combine[:3, :3] @ boot_combine + T_world_combine[:3, 3]
+        boot_cart = self._boot_cart(t_s)
+        cart_origin = boot_world - np.array(
+            [boot_cart[0], boot_cart[1], boot_world[2] - cart.floor_height_m]
+        )
+        T_world_cart = translation(cart_origin)
+        T_world_tractor = translation(
+            (cart_origin[0] + tractor.antenna_to_cart_centre_m, cart_origin[1], 0.0)
+        )
+        pivot_combine = np.array(
+            [combine.boot_forward_m, 0.5 * combine.width_m, 0.8 * combine.height_m]
+        )
+        pivot_world = T_world_combine[:3, :3] @ pivot_combine + T_world_combine[:3, 3]
+        flow = s.unload.flow_m3s(t_s)
+        return WorldState(
+            t_s=float(t_s),
+            cart=cart,
+            combine=combine,
+            tractor=tractor,
+            T_world_combine=T_world_combine,
+            T_world_tractor=T_world_tractor,
+            T_world_cart=T_world_cart,
+            auger_pivot_world_m=pivot_world,
+            boot_world_m=boot_world,
+            grain=model.heightmap,
+            flow_m3s=flow,
+            exit_velocity_cart_mps=np.array(combine.exit_velocity_cart_mps()),
+            impact_xy_m=model.impact_point(boot_cart),
+            lighting=s.lighting,
+            dust=s.dust,
+            seed=s.seed,
+        )
