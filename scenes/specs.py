@@ -39,6 +39,21 @@ class FloorSpec:
 
 
 @dataclass(frozen=True)
+class MeshFileSpec:
+    """A user's own mesh (OBJ/STL/PLY/GLB) replacing a vehicle's built-in geometry.
+
+    ``path`` (empty = use the built-in mesh) is relative to the scenario file. The file's
+    coordinates are scaled by ``scale``, rotated by roll/pitch/yaw about x/y/z (applied
+    in that order) and then moved by ``xyz_m``, into the vehicle's own frame.
+    """
+
+    path: str = ""
+    xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: float = field(default=1.0, metadata=bounds(1e-6, 1e6))
+
+
+@dataclass(frozen=True)
 class CartSpec:
     """A grain cart. Interior dimensions; the cart frame is centred on the inner floor's
     footprint with z = 0 at the lowest floor point (DESIGN.md, frames)."""
@@ -52,6 +67,11 @@ class CartSpec:
     floor_height_m: float = field(default=0.9, metadata=bounds(0.0, 3.0, unit="m"))
     jostle_sigma_m: float = field(default=0.0, metadata=bounds(0.0, 1.0, unit="m/sqrt(s)"))
     capacity_bu: float = field(default=0.0, metadata=bounds(0.0, 10000.0, unit="bu"))
+    wheel_diameter_m: float = field(default=1.9, metadata=bounds(0.2, 4.0, unit="m"))
+    wheel_width_m: float = field(default=0.75, metadata=bounds(0.05, 2.0, unit="m"))
+    hitch_length_m: float = field(default=2.5, metadata=bounds(0.0, 10.0, unit="m"))
+    tarp_bows: int = field(default=0, metadata=bounds(0, 20))
+    mesh: MeshFileSpec = field(default_factory=MeshFileSpec)
 
     @property
     def rim_z_m(self) -> float:
@@ -89,6 +109,8 @@ class CombineSpec:
     length_m: float = field(default=9.5, metadata=bounds(2.0, 30.0, unit="m"))
     width_m: float = field(default=3.5, metadata=bounds(1.0, 10.0, unit="m"))
     height_m: float = field(default=4.0, metadata=bounds(1.0, 10.0, unit="m"))
+    header_width_m: float = field(default=9.1, metadata=bounds(1.0, 20.0, unit="m"))
+    mesh: MeshFileSpec = field(default_factory=MeshFileSpec)
 
     @property
     def max_flow_m3s(self) -> float:
@@ -112,6 +134,7 @@ class TractorSpec:
     length_m: float = field(default=6.0, metadata=bounds(2.0, 15.0, unit="m"))
     width_m: float = field(default=2.6, metadata=bounds(1.0, 6.0, unit="m"))
     height_m: float = field(default=3.4, metadata=bounds(1.0, 6.0, unit="m"))
+    mesh: MeshFileSpec = field(default_factory=MeshFileSpec)
 
 
 @dataclass(frozen=True)

@@ -9,3 +9,4 @@ boot_forward_m: -1.0         # chosen: boot ahead (+) or behind (-) the GNSS ant
 length_m: 9.5                # chosen
 width_m: 3.5                 # chosen
 height_m: 4.0                # chosen
+header_width_m: 9.1            # chosen: a 30 ft header

@@ -9,3 +9,4 @@ boot_forward_m: -1.0         # chosen
 length_m: 10.0               # chosen
 width_m: 3.6                 # chosen
 height_m: 4.1                # chosen
+header_width_m: 9.1            # chosen: a 30 ft header
