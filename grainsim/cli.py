@@ -64,6 +64,20 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from grainsim.render_job import make_request, render_still, write_still
+
+    request = make_request(load_scenario(args.scenario), args.camera, args.time)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    _, images = render_still(request)
+    name = f"{request.camera.name}_t{request.t_s:07.2f}"
+    for path in write_still(out, name, images):
+        report.info(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="grainsim",
@@ -79,6 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", nargs="?", default="default", help="scenario file or preset")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
     p.set_defaults(func=_cmd_demo)
+    p = sub.add_parser("render", help="render what one of the scenario's cameras sees")
+    p.add_argument("scenario", help="scenario file or preset")
+    p.add_argument("--camera", default=None, help="camera name (default: the first camera)")
+    p.add_argument("--time", type=float, default=0.0, help="scenario time, s (default 0)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=_cmd_render)
     return parser
 
 

@@ -19,7 +19,13 @@ def run_fill_demo(scenario: Scenario) -> tuple[GrainFillModel, UnloadResult, dic
     state), the time series and the metrics."""
     model = scenario.fill_model()
     start = time.perf_counter()
-    series = simulate_unload(model, scenario.unload, scenario.fill.dt_s, scenario.duration_s)
+    series = simulate_unload(
+        model,
+        scenario.unload,
+        scenario.fill.dt_s,
+        scenario.duration_s,
+        boot_z_m=scenario.combine.boot_height_m,
+    )
     wall = time.perf_counter() - start
     poured = float(series.poured_m3[-1]) if len(series.t_s) else 0.0
     in_cart = model.grain_volume_m3

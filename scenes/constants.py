@@ -22,10 +22,6 @@ EARTH_RADIUS_M = 6_371_008.8
 #: Default grid cell of the grain fill model, m (seed section 3.1.3: 8.5 cm).
 FILL_CELL_M = 0.085
 
-#: Width of the ring of ground cells around the cart that collects spilled grain, in
-#: cells (seed section 3.1.2, last paragraph: auxiliary grids representing the ground).
-SPILL_RING_CELLS = 2
-
 #: Relative tolerance of the fill model's mass balance over a whole unload (issue target).
 MASS_BALANCE_RTOL = 1e-6
 

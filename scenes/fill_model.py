@@ -1,18 +1,22 @@
 """The grain fill model (seed section 3.1.2), with the corrections of DESIGN.md.
 
 Per pour, grain landing at an impact point forms the tended cone of Eq. 3.1/3.3, whose
-free slope is tan α (the printed r / tan α is a typo); it may only reach the flowing
-region grown from the impact cell into neighbours not higher than the cell it flows from
-(Eq. 3.5 with ≤), and across the cart wall only where the surface reaches the rim. The
-offset Δh of Eq. 3.7 is solved exactly so that the added thickness times the cell area
-d² equals the poured volume; Δh may be negative. The region is then grown again from the
-raised surface and Δh re-solved until the region stops growing, so grain piling against
-a ridge flows over it instead of standing steeper than repose. Jostling (Eq. 3.8) is a
-Gaussian filter on grain thickness with reflecting walls, which conserves mass. A ring of
-ground cells outside the walls receives spilled grain.
+free slope is tan α (the printed r / tan α is a typo), with an elliptical back half of
+slope tan(λα) facing the stream. It may only reach the flowing region grown from the
+impact cell: into strictly lower neighbours, and into neighbours not higher than grain
+actually standing there (Eq. 3.5 with ≤). The offset Δh of Eq. 3.7 is solved exactly so
+that the added thickness times the cell area d² equals the poured volume; Δh may be
+negative (grain running off a column or a slope at repose). Where the solution would
+carry grain over a ridge onto lower ground, the near side is filled to the ridge and
+the rest poured from the ridge. Grain leaves the cart only over the rim, into a ring of
+ground cells, where it is spilled and reported with its location and left behind (the
+cart moves on). Jostling (Eq. 3.8) filters grain thickness with the discrete Gaussian
+kernel and reflecting walls, which conserves mass and adds variance σ²·τ exactly for a
+pour of duration τ; grain left steeper than repose by it slides down.
 
 The model is a plant in the python-control sense: :meth:`GrainFillModel.step` maps (state,
-input, dt) to the next state and returns what happened.
+input, dt) to the next state and returns what happened. See :mod:`scenes.fill_kernel`
+for the compiled loops.
 """
 
 from __future__ import annotations
@@ -21,10 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, special
 
-from scenes.constants import FILL_CELL_M, GRAVITY_MPS2, SPILL_RING_CELLS
-from scenes.fill_kernel import pour_kernel
+from scenes.constants import FILL_CELL_M, GRAVITY_MPS2
+from scenes.fill_kernel import make_work, pour_kernel, relax_slopes
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, GrainSpec
 
@@ -34,6 +38,13 @@ CELL_RANGE_M = (0.005, 1.0)
 _TRAJECTORY_SAMPLES_PER_CELL = 4
 #: Jostling below this σ in cells is a no-op (the Gaussian is narrower than 1/1000 cell).
 _MIN_JOSTLE_SIGMA_CELLS = 1e-3
+#: Discrete Gaussian taps smaller than this are dropped (relative to the sum, 1).
+_JOSTLE_TAP_CUTOFF = 1e-15
+#: Jostle kernels kept per model (one per distinct σ·√τ; steps usually share one).
+_JOSTLE_CACHE_SIZE = 8
+#: Slope relaxation after jostling stops when no pair of cells stands more than this
+#: above the repose bound d·tan α, m (a micrometre: far below any height that matters).
+RELAX_TOLERANCE_M = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +60,8 @@ class PourResult:
         ring or fell outside the grid (m³); poured = in_cart + spilled.
     delta_h_m:
         The cone offset Δh of Eq. 3.7, m (0 when nothing was poured or it all fell outside).
+    subpours:
+        How many cones the grain was poured as (more than 1 when it ran over a ridge).
     spill_xy_m:
         (k, 2) float64, cart-frame centres of ground cells that received grain, m (or the
         impact point itself when the grain missed the grid).
@@ -63,6 +76,7 @@ class PourResult:
     delta_h_m: float
     spill_xy_m: np.ndarray
     spill_cell_m3: np.ndarray
+    subpours: int = 0
 
 
 def _finite(name: str, value: object, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -150,7 +164,10 @@ class GrainFillModel:
 
         self.nx = max(1, round(cart.length_m / d))
         self.ny = max(1, round(cart.width_m / d))
-        k = SPILL_RING_CELLS
+        # The ring of ground cells is wide enough for the cone of any heap the walls can
+        # hold (at most half the narrower side times tan α above the rim) to fall below
+        # the rim within it, so the overhang of a cone past the wall is all spilled.
+        k = math.ceil(0.5 * min(self.nx, self.ny)) + 2
         self._ring = k
         self._full_shape = (self.nx + 2 * k, self.ny + 2 * k)
         self._x0 = -(0.5 * self.nx + k) * d + 0.5 * d
@@ -165,15 +182,21 @@ class GrainFillModel:
         self._interior = interior
         self._interior_flat = interior.ravel()
         xs, ys = self._full_centres()
-        base = np.full(self._full_shape, self.ground_z_m)
+        # Ground cells stand at the rim height for the pour (grain reaches them only over
+        # the rim) and keep it: grain that lands there is spilled and left behind.
+        base = np.full(self._full_shape, self.rim_z_m)
         base[k : k + self.nx, k : k + self.ny] = cart.floor_z(
             xs[k : k + self.nx, None], ys[None, k : k + self.ny]
         )
         self._base = base
+        self._floor_flat = base.ravel().copy()
         self._height = base.copy()
         self._poured_m3 = 0.0
         self._spilled_m3 = 0.0
         self._jostle_weights: dict[float, np.ndarray] = {}
+        self._work = make_work(self._interior_flat.size)
+        self._relax_queued = np.zeros(self._interior_flat.size, dtype=bool)
+        self._relax_work = np.empty(self._interior_flat.size, dtype=np.int64)
 
     # -- grid geometry -------------------------------------------------------------------
 
@@ -210,8 +233,9 @@ class GrainFillModel:
 
     @property
     def surface_m(self) -> np.ndarray:
-        """(NX, NY) float64 copy of the surface on the full grid including the ground ring."""
-        return self._height.copy()
+        """(NX, NY) float64 copy of the surface on the full grid: the interior, and the
+        ground ring at ground height (spilled grain is not kept)."""
+        return np.where(self._interior, self._height, self.ground_z_m)
 
     @property
     def grain_volume_m3(self) -> float:
@@ -259,40 +283,46 @@ class GrainFillModel:
         """Add ``volume_m3`` of grain landing at cart-frame ``impact_xy_m``.
 
         ``duration_s`` is the time over which that grain arrived; it sets the jostling
-        (σ·√duration). Grain landing outside the grid is all spilled.
+        (σ·√duration). Grain landing outside the cart interior is all spilled.
         """
         xy = _finite("impact_xy_m", impact_xy_m, (2,))
         volume = _non_negative("volume_m3", volume_m3)
         duration = _non_negative("duration_s", duration_s)
         impact = (float(xy[0]), float(xy[1]))
-        empty = np.zeros((0, 2)), np.zeros(0)
         if volume == 0.0:
-            return PourResult(impact, 0.0, 0.0, 0.0, 0.0, *empty)
+            return PourResult(impact, 0.0, 0.0, 0.0, 0.0, np.zeros((0, 2)), np.zeros(0))
         self._poured_m3 += volume
         cell = self._cell_of(impact)
-        if cell is None:
+        if cell is None or not self._interior[cell]:
             self._spilled_m3 += volume
+            self._jostle_for(duration)
             return PourResult(
-                impact, volume, 0.0, volume, 0.0, np.array([impact]), np.array([volume])
+                impact, volume, 0.0, volume, 0.0, np.array([impact]), np.array([volume]), 0
             )
         seed = cell[0] * self._full_shape[1] + cell[1]
-        flat = self._height.ravel()
-        members, added, delta_h = self._pour_cells(flat, seed, impact, volume)
-        area = self.cell_m**2
-        ground = ~self._interior_flat[members] & (added > 0.0)
-        spill_idx = members[ground]
-        spill_cell_m3 = added[ground] * area
-        # The kernel's added thickness sums to the volume up to rounding; book the exact
-        # poured volume and split it by what the kernel put on the ground.
+        touched, added, delta_h, subpours = self._pour_cells(
+            self._height.ravel(), seed, impact, volume
+        )
+        ground = ~self._interior_flat[touched]
+        held = float(np.sum(added))
+        # Book exactly the poured volume, split as the kernel split it.
+        share = volume / (held * self.cell_m**2) if held > 0.0 else 0.0
+        spill_cell_m3 = added[ground] * self.cell_m**2 * share
         spilled = float(np.sum(spill_cell_m3))
         self._spilled_m3 += spilled
-        if duration > 0.0:
-            self._jostle(self._jostle_sigma_m * math.sqrt(duration))
+        self._jostle_for(duration)
         xs, ys = self._full_centres()
-        ii, jj = np.divmod(spill_idx, self._full_shape[1])
+        ii, jj = np.divmod(touched[ground], self._full_shape[1])
         spill_xy = np.stack([xs[ii], ys[jj]], axis=1) if len(ii) else np.zeros((0, 2))
         return PourResult(
-            impact, volume, volume - spilled, spilled, float(delta_h), spill_xy, spill_cell_m3
+            impact,
+            volume,
+            volume - spilled,
+            spilled,
+            float(delta_h),
+            spill_xy,
+            spill_cell_m3,
+            int(subpours),
         )
 
     def step(
@@ -322,7 +352,7 @@ class GrainFillModel:
         vx, vy, vz = (float(v) for v in self._exit_velocity)
         g = GRAVITY_MPS2
         # The stream can fall no lower than the ground: sample until it gets there.
-        drop = a[2] - min(self.ground_z_m, float(np.min(self._height)))
+        drop = a[2] - self.ground_z_m
         if drop <= 0.0:
             return (float(a[0]), float(a[1]))
         t_end = (vz + math.sqrt(vz * vz + 2.0 * g * drop)) / g
@@ -353,10 +383,12 @@ class GrainFillModel:
 
     def _pour_cells(
         self, flat: np.ndarray, seed: int, impact: tuple[float, float], volume_m3: float
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """One pour on the flattened full grid ``flat`` ((NX·NY,) float64 m, updated in
-        place) from flat cell ``seed``; returns (members (n,) int64 flat indices of the
-        flowing region, added (n,) float64 thickness each received in m, Δh in m)."""
+    ) -> tuple[np.ndarray, np.ndarray, float, int]:
+        """One pour on the flattened full grid ``flat`` ((NX·NY,) float64 m, interior
+        cells updated in place, ground cells at the rim height) from interior flat cell
+        ``seed``. Returns (touched (n,) int64 flat indices of cells that received grain,
+        added (n,) float64 thickness each received in m — on ground cells, spilled —,
+        the first cone's offset Δh in m, the number of cones poured)."""
         return pour_kernel(
             flat,
             self._interior_flat,
@@ -364,7 +396,6 @@ class GrainFillModel:
             self._x0,
             self._y0,
             self.cell_m,
-            self.rim_z_m,
             seed,
             impact[0],
             impact[1],
@@ -373,24 +404,28 @@ class GrainFillModel:
             self._stream_dir[0],
             self._stream_dir[1],
             volume_m3,
+            self._work,
         )
 
     def _cell_of(self, xy: tuple[float, float]) -> tuple[int, int] | None:
-        i = math.floor((xy[0] - self._x0) / self.cell_m + 0.5)
-        j = math.floor((xy[1] - self._y0) / self.cell_m + 0.5)
+        fi = (xy[0] - self._x0) / self.cell_m + 0.5
+        fj = (xy[1] - self._y0) / self.cell_m + 0.5
         nxf, nyf = self._full_shape
-        if 0 <= i < nxf and 0 <= j < nyf:
-            return (i, j)
+        if 0.0 <= fi < nxf and 0.0 <= fj < nyf:
+            return (math.floor(fi), math.floor(fj))
         return None
 
     def _surface_at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Surface height under points (grid cells, wall tops, ground beyond the grid)."""
-        i = np.floor((x - self._x0) / self.cell_m + 0.5).astype(np.int64)
-        j = np.floor((y - self._y0) / self.cell_m + 0.5).astype(np.int64)
+        """Surface height under points: interior cells, wall tops at the rim, the ground
+        everywhere else."""
+        fi = (x - self._x0) / self.cell_m + 0.5
+        fj = (y - self._y0) / self.cell_m + 0.5
         nxf, nyf = self._full_shape
-        inside = (i >= 0) & (i < nxf) & (j >= 0) & (j < nyf)
+        inside = (fi >= 0.0) & (fi < nxf) & (fj >= 0.0) & (fj < nyf)
         surface = np.full(x.shape, self.ground_z_m)
-        surface[inside] = self._height[i[inside], j[inside]]
+        i = fi[inside].astype(np.int64)
+        j = fj[inside].astype(np.int64)
+        surface[inside] = np.where(self._interior[i, j], self._height[i, j], self.ground_z_m)
         hx, hy = self._half_inner
         w = self._wall_m
         ax, ay = np.abs(x), np.abs(y)
@@ -398,26 +433,48 @@ class GrainFillModel:
         surface[in_wall] = np.maximum(surface[in_wall], self.rim_z_m)
         return surface, in_wall
 
+    def _jostle_for(self, duration_s: float) -> None:
+        if duration_s > 0.0:
+            self._jostle(self._jostle_sigma_m * math.sqrt(duration_s))
+
     def _jostle(self, sigma_m: float) -> None:
         sigma_cells = sigma_m / self.cell_m
         if sigma_cells < _MIN_JOSTLE_SIGMA_CELLS:
             return
+        weights = self._jostle_weights.get(sigma_cells)
+        if weights is None:
+            weights = discrete_gaussian(sigma_cells)
+            if len(self._jostle_weights) >= _JOSTLE_CACHE_SIZE:
+                self._jostle_weights.pop(next(iter(self._jostle_weights)))
+            self._jostle_weights[sigma_cells] = weights
         inner = self.interior_slice
         thickness = self._height[inner] - self._base[inner]
         # Half-sample reflection makes the filter matrix symmetric with unit row sums, so
         # its columns also sum to one: no grain is lost or made at the walls.
-        weights = self._jostle_weights.get(sigma_cells)
-        if weights is None:
-            weights = _gaussian_weights(sigma_cells)
-            self._jostle_weights[sigma_cells] = weights
         smoothed = ndimage.correlate1d(thickness, weights, axis=0, mode="reflect")
         smoothed = ndimage.correlate1d(smoothed, weights, axis=1, mode="reflect")
         self._height[inner] = self._base[inner] + np.maximum(smoothed, 0.0)
+        # Thickness smoothing over a sloped floor can leave grain steeper than repose at
+        # the floor's kinks; let it slide (mass-conserving).
+        relax_slopes(
+            self._height.ravel(),
+            self._floor_flat,
+            self._interior_flat,
+            self._full_shape[1],
+            self.cell_m * self._tan_front,
+            RELAX_TOLERANCE_M,
+            self._relax_queued,
+            self._relax_work,
+        )
 
 
-def _gaussian_weights(sigma_cells: float) -> np.ndarray:
-    """Normalised 1-D Gaussian (Eq. 3.9, separable) truncated at 4 σ, in cells."""
-    radius = max(1, math.ceil(4.0 * sigma_cells))
-    offsets = np.arange(-radius, radius + 1, dtype=np.float64)
-    weights = np.exp(-0.5 * (offsets / sigma_cells) ** 2)
-    return weights / weights.sum()
+def discrete_gaussian(sigma_cells: float) -> np.ndarray:
+    """Taps of the discrete Gaussian kernel T(n, t) = e^(-t) I_n(t) with t = σ² (cells²):
+    the discrete analogue of Eq. 3.9, whose variance is exactly σ² and which composes
+    exactly (T(t1) * T(t2) = T(t1 + t2)). Separable: filter x, then y."""
+    t = sigma_cells * sigma_cells
+    radius = max(1, math.ceil(8.0 * sigma_cells + 8.0))
+    n = np.arange(-radius, radius + 1)
+    taps = special.ive(np.abs(n), t)
+    taps = taps[taps >= _JOSTLE_TAP_CUTOFF * taps.max()]
+    return taps / taps.sum()

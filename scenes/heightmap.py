@@ -43,8 +43,14 @@ class Heightmap:
                 f"Heightmap z must be 2-D and valid the same shape, got z {z.shape} "
                 f"and valid {valid.shape}"
             )
-        if not all(np.isfinite(c) and c > 0 for c in self.cell_xy_m):
-            raise ValueError(f"Heightmap cell_xy_m must be positive, got {self.cell_xy_m}")
+        if len(self.cell_xy_m) != 2 or not all(np.isfinite(c) and c > 0 for c in self.cell_xy_m):
+            raise ValueError(
+                f"Heightmap cell_xy_m must be two positive sizes, got {self.cell_xy_m}"
+            )
+        if len(self.origin_xy_m) != 2 or not all(np.isfinite(c) for c in self.origin_xy_m):
+            raise ValueError(
+                f"Heightmap origin_xy_m must be two finite values, got {self.origin_xy_m}"
+            )
         if not np.all(np.isfinite(z[valid])):
             raise ValueError("Heightmap z must be finite wherever valid is True")
         z = np.where(valid, z, np.float32(np.nan)).astype(np.float32)
@@ -129,7 +135,7 @@ class Heightmap:
         area = wx @ valid @ wy.T
         summed = wx @ z @ wy.T
         target_area = cell_xy_m[0] * cell_xy_m[1]
-        ok = area >= min_coverage * target_area * (1.0 - 1e-9)
+        ok = (area > 0.0) & (area >= min_coverage * target_area * (1.0 - 1e-9))
         out = np.full(shape, np.nan)
         out[ok] = summed[ok] / area[ok]
         return Heightmap(origin_xy_m, cell_xy_m, out.astype(np.float32), ok)

@@ -60,14 +60,16 @@ def mount_pose(mount: MountSpec, world: WorldState) -> np.ndarray:
         side = np.cross(axis, down)
         radial = math.cos(phi) * down + math.sin(phi) * side
         position = pivot + mount.along_tube * (boot - pivot) + AUGER_TUBE_RADIUS_M * radial
+        # Image "up" points along the tube toward the boot (the cart's far side), so the
+        # near rim is at the bottom of the image.
         z_cam = radial
-        y_cam = axis - np.dot(axis, z_cam) * z_cam
+        y_cam = -(axis - np.dot(axis, z_cam) * z_cam)
         y_cam /= np.linalg.norm(y_cam)
         x_cam = np.cross(y_cam, z_cam)
         R = np.stack([x_cam, y_cam, z_cam], axis=1)
-        # Trims in the optical frame: pitch tilts the view toward the boot (image down),
+        # Trims in the optical frame: pitch tilts the view toward the boot (image up),
         # yaw toward image right.
-        trim = _rot_x(-math.radians(mount.pitch_deg)) @ _rot_y(math.radians(mount.yaw_deg))
+        trim = _rot_x(math.radians(mount.pitch_deg)) @ _rot_y(math.radians(mount.yaw_deg))
         T[:3, :3] = R @ trim
         T[:3, 3] = position
         return T

@@ -18,7 +18,6 @@ fill:
 unload:
   waypoints: [[0.0, 2.5], [250.0, 2.5], [384.0, -3.5]]  # chosen: front dwell spills near 220-230 s (seed Fig. 3.6)
   boot_y_m: -1.0     # chosen: the stream then lands near the cart's centre line
-  boot_z_m: 3.85     # seed section 3.1.3
   flow_bu_s: 3.8     # seed section 3.1.3
   start_s: 0.0
   stop_s: 384.0
