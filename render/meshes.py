@@ -1,0 +1,575 @@
+"""Build the scene's meshes from a :class:`scenes.WorldState`, and update them in place.
+
+:func:`build_scene` turns a world state into a :class:`render.geometry.SceneGeometry` (all
+parts in the world frame); :func:`update_scene` moves it to another time of the same
+scenario without rebuilding: vehicles move rigidly, the grain surface (Eq. 3.18) takes the
+new heights, the particles are redrawn, and only parts whose arrays changed get a new
+``version``. Vertex and face counts never change after the build.
+
+Parts (names are stable; each carries a :class:`Label` and a key of ``MATERIALS``):
+
+==================  ============  ===============================================================
+name                label         what
+==================  ============  ===============================================================
+``ground.<k>``      GROUND        stubble ground tiles (k: slot of the tile window, see below)
+``crop.<k>``        CROP          standing crop rows beside and ahead of the harvested strip
+``cart``            CART          body: floor per ``cart.floor_z``, walls, rim lip (or user mesh)
+``cart.wheels``     CART          two outboard tyres, ``wheel_diameter_m`` × ``wheel_width_m``
+``cart.frame``      CART          axle and hitch tongue reaching ``hitch_length_m`` forward
+``cart.tarp_bows``  CART          ``tarp_bows`` arcs across the top (only when > 0)
+``grain``           GRAIN         the heightmap surface inside the cart (Eq. 3.18)
+``combine``         COMBINE       body, grain tank, cab base, feeder house (or user mesh)
+``combine.cab``     COMBINE       cab glass
+``combine.header``  COMBINE       header of ``header_width_m`` in front
+``combine.wheels``  COMBINE       tyres
+``auger``           AUGER         tube from the pivot to the boot, and the boot's spout
+``tractor``         TRACTOR       chassis, hood, fenders, drawbar (or user mesh)
+``tractor.cab``     TRACTOR       cab glass
+``tractor.wheels``  TRACTOR       tyres
+``grain_stream``    GRAIN_STREAM  octahedra along Eq. 3.2 from the boot to the impact point
+``dust``            DUST          octahedra around the impact point (only with density > 0)
+==================  ============  ===============================================================
+
+A vehicle whose spec names a mesh file is one part named after the vehicle (``cart``,
+``combine``, ``tractor``) replacing all of its built-in parts; the auger stays built-in.
+
+Ground and crop are a window of square tiles of :data:`TILE_M` that follows the combine:
+tile slot (a, b) covers the world square whose corner is ((⌊x_c / P⌋ + a)·P,
+(⌊y_c / P⌋ + b)·P), P = TILE_M, (x_c, y_c) the combine's position, so the tiles stay fixed
+in the world (textures anchored in world space do not slide) and shift by whole tiles as
+the combine drives on. The crop stands to the right of the strip the header cuts
+(y < y_c − header_width/2) and ahead of the header within the strip; the combine is taken
+to drive along +x.
+
+Culling (with ``cameras``): a part is built only if its axis-aligned world bounding box,
+enlarged by :data:`VIEW_MARGIN_M` (tiles: by one tile, for the window's shift), is not
+wholly outside the view frustum of at least one camera. The frustum is the intersection of
+five half-spaces (in front of the optical centre, and inside the four planes through the
+optical centre and the outer edges of the image); a box is outside when all eight of its
+corners violate the same half-space. The test never drops a visible box (any point inside
+the frustum satisfies all five) but may keep a box that only grazes it. Culling is decided
+once at :func:`build_scene`; rebuild if the cameras move relative to the vehicles by more
+than the margin. ``cameras=None`` culls nothing; an empty sequence culls everything.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from render import particles, vehicles
+from render.geometry import Label, MeshPart, SceneGeometry
+from render.vehicles import LocalPart
+from scenes.constants import GRAVITY_MPS2
+from scenes.specs import MeshFileSpec
+from scenes.world import WorldState
+
+#: Crop row spacing, m: 30-inch rows, the usual US corn spacing (chosen).
+CROP_ROW_SPACING_M = 0.762
+#: Canopy width of one row and height of mature corn, m (chosen).
+CROP_ROW_WIDTH_M = 0.5
+CROP_HEIGHT_M = 2.4
+#: Rows per tile; the tile side is a whole number of rows so each tile holds the same rows.
+CROP_ROWS_PER_TILE = 26
+#: Side of a ground / crop tile, m (26 rows of 0.762 m = 19.81 m).
+TILE_M = CROP_ROWS_PER_TILE * CROP_ROW_SPACING_M
+#: Tile window around the combine's tile: slots a in [−4, 4] along x and b in [−3, 3]
+#: along y, about 178 m × 139 m (chosen: beyond it the IPM and chase cameras see sky).
+TILE_SLOTS_X = range(-4, 5)
+TILE_SLOTS_Y = range(-3, 4)
+#: Grain thinner than this counts as none, m (chosen: below the depth resolution of any
+#: camera here), and such vertices sink this far under the floor, m (chosen: more than
+#: the floor's own sag between grain vertices across a slope break, slope · d / 4 ≈ 8 mm
+#: for a 20° hopper side and d = 8.5 cm, so no sliver of grain pokes through).
+EMPTY_GRAIN_M = 0.001
+GRAIN_SINK_M = 0.01
+#: Bounding boxes are enlarged by this for culling, m (chosen: covers the relative motion
+#: of vehicles and their cameras between rebuilds, e.g. Machine Sync nudges).
+VIEW_MARGIN_M = 1.0
+
+
+class CameraLike(Protocol):
+    """What culling reads from a camera: ``K`` (3, 3) px, ``width``/``height`` px and
+    ``T_world_cam`` (4, 4) (OpenCV optical frame: x right, y down, z forward)."""
+
+    K: Any
+    width: int
+    height: int
+    T_world_cam: Any
+
+
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a (4, 4) pose to (n, 3) points (float64 m), element by element (no BLAS), so
+    the same inputs give bit-identical outputs in every part and test."""
+    T = np.asarray(T, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    return p[:, 0:1] * R[:, 0] + p[:, 1:2] * R[:, 1] + p[:, 2:3] * R[:, 2] + t
+
+
+def _rotate(T: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    R = np.asarray(T, dtype=np.float64)[:3, :3]
+    n = np.asarray(normals, dtype=np.float64)
+    return n[:, 0:1] * R[:, 0] + n[:, 1:2] * R[:, 1] + n[:, 2:3] * R[:, 2]
+
+
+# -- culling --------------------------------------------------------------------------------
+
+
+class _Frustum:
+    """The five half-spaces of a camera's view in the world frame: ``normals @ p +
+    offsets >= 0`` for every visible point p."""
+
+    def __init__(self, camera: CameraLike) -> None:
+        K = np.asarray(camera.K, dtype=np.float64)
+        T = np.asarray(camera.T_world_cam, dtype=np.float64)
+        if K.shape != (3, 3) or T.shape != (4, 4):
+            raise ValueError(
+                f"camera {camera!r}: expected K (3, 3) and T_world_cam (4, 4), got "
+                f"{K.shape} and {T.shape}"
+            )
+        w, h = float(camera.width), float(camera.height)
+        # Image rows of K: (u·z, v·z, z) = K @ p_cam; pixel edges at −0.5 and size − 0.5.
+        rows = np.stack(
+            [
+                K[2],
+                K[0] + 0.5 * K[2],
+                (w - 0.5) * K[2] - K[0],
+                K[1] + 0.5 * K[2],
+                (h - 0.5) * K[2] - K[1],
+            ]
+        )
+        R, t = T[:3, :3], T[:3, 3]
+        self.normals = rows @ R.T
+        self.offsets = -(self.normals @ t)
+
+    def sees(self, box: np.ndarray) -> bool:
+        lo, hi = np.asarray(box, dtype=np.float64)
+        side = _box_corners(lo, hi) @ self.normals.T + self.offsets
+        return not bool(np.any(np.all(side < 0.0, axis=0)))
+
+
+def box_in_view(box_world_m: np.ndarray, camera: CameraLike) -> bool:
+    """Whether a (2, 3) world box (min, max corners, m) may be seen by ``camera`` (the
+    conservative test of the module docstring: False only if it is surely outside)."""
+    return _Frustum(camera).sees(box_world_m)
+
+
+def _box_of(points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p.min(axis=0) - margin, p.max(axis=0) + margin])
+
+
+def _box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
+# -- updaters: world -> (vertices, normals) of one part ---------------------------------------
+
+Arrays = tuple[np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class _Rigid:
+    """A part fixed in a vehicle frame (``frame``: "cart", "combine" or "tractor")."""
+
+    frame: str
+    vertices: np.ndarray
+    normals: np.ndarray
+
+    def __call__(self, world: WorldState) -> Arrays:
+        T = getattr(world, f"T_world_{self.frame}")
+        return transform_points(T, self.vertices), _rotate(T, self.normals)
+
+
+class _Auger:
+    def __call__(self, world: WorldState) -> Arrays:
+        part = vehicles.auger_part(world.auger_pivot_world_m, world.boot_world_m)
+        return part.vertices, part.normals
+
+
+def _snap(world: WorldState) -> tuple[int, int]:
+    xc, yc = np.asarray(world.T_world_combine, dtype=np.float64)[:2, 3]
+    return math.floor(xc / TILE_M), math.floor(yc / TILE_M)
+
+
+def _tile_origin(world: WorldState, a: int, b: int) -> tuple[float, float]:
+    si, sj = _snap(world)
+    return (si + a) * TILE_M, (sj + b) * TILE_M
+
+
+@dataclass(frozen=True)
+class _GroundTile:
+    a: int
+    b: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        x0, y0 = _tile_origin(world, self.a, self.b)
+        x1, y1 = x0 + TILE_M, y0 + TILE_M
+        v = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+        return v, np.tile((0.0, 0.0, 1.0), (4, 1))
+
+
+_GROUND_FACES = np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def _harvest_edges(world: WorldState) -> tuple[float, float, float]:
+    """(y_right, y_left, x_header_front) world m: the strip the header cuts and where its
+    front is (the combine is taken to drive along +x)."""
+    c = world.combine
+    front = 0.25 * c.length_m + vehicles.COMBINE_FEEDER_M + vehicles.COMBINE_HEADER_DEPTH_M
+    x_front = transform_points(world.T_world_combine, np.array([[front, 0.0, 0.0]]))[0, 0]
+    yc = float(np.asarray(world.T_world_combine, dtype=np.float64)[1, 3])
+    return yc - 0.5 * c.header_width_m, yc + 0.5 * c.header_width_m, float(x_front)
+
+
+def _box_template() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit cube with 4 vertices per side: selectors (24, 3) in {0, 1}, normals (24, 3),
+    faces (12, 3), counter-clockwise seen from outside."""
+    sel: list[list[float]] = []
+    nrm: list[list[float]] = []
+    faces: list[list[int]] = []
+    for axis in range(3):
+        u, w = (axis + 1) % 3, (axis + 2) % 3
+        for sign in (1.0, 0.0):
+            quad = [(0, 0), (1, 0), (1, 1), (0, 1)]
+            if sign == 0.0:
+                quad = quad[::-1]
+            base = len(sel)
+            for qu, qw in quad:
+                s = [0.0, 0.0, 0.0]
+                s[axis], s[u], s[w] = sign, qu, qw
+                sel.append(s)
+                n = [0.0, 0.0, 0.0]
+                n[axis] = 1.0 if sign else -1.0
+                nrm.append(n)
+            faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+    return np.array(sel), np.array(nrm), np.array(faces)
+
+
+_BOX_SEL, _BOX_NORMALS, _BOX_FACES = _box_template()
+
+
+def boxes(lo: np.ndarray, hi: np.ndarray) -> Arrays:
+    """Flat-shaded axis-aligned boxes from corners lo, hi (n, 3) m: vertices and normals
+    (24·n, 3) float64 (faces from :func:`box_faces`)."""
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    v = lo[:, None, :] + _BOX_SEL[None] * (hi - lo)[:, None, :]
+    n = np.broadcast_to(_BOX_NORMALS[None], v.shape)
+    return v.reshape(-1, 3), n.reshape(-1, 3).copy()
+
+
+def box_faces(count: int) -> np.ndarray:
+    """(12·count, 3) int64 faces of ``count`` boxes of :func:`boxes`."""
+    return (24 * np.arange(count)[:, None, None] + _BOX_FACES[None]).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class _CropTile:
+    """The rows of one tile, clipped to the standing crop; rows with no crop collapse to a
+    point on the ground."""
+
+    a: int
+    b: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        x0, y0 = _tile_origin(world, self.a, self.b)
+        x1 = x0 + TILE_M
+        y_right, y_left, x_front = _harvest_edges(world)
+        lanes = y0 + CROP_ROW_SPACING_M * (np.arange(CROP_ROWS_PER_TILE) + 0.5)
+        lo_x = np.where(lanes < y_right, x0, np.where(lanes < y_left, max(x0, x_front), x1))
+        empty = lo_x >= x1
+        half = 0.5 * CROP_ROW_WIDTH_M
+        lo = np.stack([lo_x, lanes - half, np.zeros_like(lanes)], axis=1)
+        hi = np.stack(
+            [np.full_like(lanes, x1), lanes + half, np.full_like(lanes, CROP_HEIGHT_M)], 1
+        )
+        lo[empty] = np.stack([np.full(empty.sum(), x0), lanes[empty], np.zeros(empty.sum())], 1)
+        hi[empty] = lo[empty]
+        return boxes(lo, hi)
+
+
+def _crop_slot_possible(world: WorldState, a: int, b: int) -> bool:
+    """Whether slot (a, b) can hold crop for any position of the combine within its tile."""
+    y_right, y_left, x_front = _harvest_edges(world)
+    xc, yc = np.asarray(world.T_world_combine, dtype=np.float64)[:2, 3]
+    y_lo = yc + (b - 1) * TILE_M
+    x_hi = xc + (a + 1) * TILE_M
+    return y_lo < y_right or (y_lo < y_left and x_hi > x_front)
+
+
+def grain_surface(world: WorldState) -> Arrays:
+    """The grain surface of Eq. 3.18 in the world frame.
+
+    One vertex per heightmap cell (i, j) at index i·ny + j, at the cell centre
+    (x_i, y_j, h_ij) of the cart frame mapped by ``T_world_cart``; the first and last
+    vertex rows/columns move onto the inner wall planes x = ±L/2, y = ±W/2 (and any cell
+    centre beyond a wall onto it) so the surface meets the walls. Heights are clamped to
+    no lower than ``cart.floor_z`` at the vertex; invalid cells take the floor height.
+    Where that leaves less than :data:`EMPTY_GRAIN_M` of grain the vertex is sunk
+    :data:`GRAIN_SINK_M` under the floor, hidden, so an empty floor shows (and is labelled)
+    as the cart rather than flickering between the two coincident surfaces. Normals come from
+    central differences of the cell-centre heights (one-sided at the edges), (−∂h/∂x,
+    −∂h/∂y, 1) normalised, rotated into the world. Returns vertices and unit normals,
+    (nx·ny, 3) float64.
+    """
+    hm, cart = world.grain, world.cart
+    x, y = hm.cell_centres()
+    half_l, half_w = 0.5 * cart.length_m, 0.5 * cart.width_m
+    xv, yv = np.clip(x, -half_l, half_l), np.clip(y, -half_w, half_w)
+    if len(xv) >= 2:
+        xv[0], xv[-1] = -half_l, half_l
+    if len(yv) >= 2:
+        yv[0], yv[-1] = -half_w, half_w
+    X, Y = np.meshgrid(xv, yv, indexing="ij")
+    h = np.asarray(hm.z, dtype=np.float64)
+    floor = cart.floor_z(X, Y)
+    z = np.maximum(np.where(hm.valid, h, floor), floor)
+    z = np.where(z - floor < EMPTY_GRAIN_M, floor - GRAIN_SINK_M, z)
+    Xc, Yc = np.meshgrid(x, y, indexing="ij")
+    floor_c = cart.floor_z(Xc, Yc)
+    zc = np.maximum(np.where(hm.valid, h, floor_c), floor_c)
+    gx = np.gradient(zc, x, axis=0) if len(x) >= 2 else np.zeros_like(zc)
+    gy = np.gradient(zc, y, axis=1) if len(y) >= 2 else np.zeros_like(zc)
+    n = np.stack([-gx, -gy, np.ones_like(zc)], axis=-1).reshape(-1, 3)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    points = np.stack([X, Y, z], axis=-1).reshape(-1, 3)
+    return transform_points(world.T_world_cart, points), _rotate(world.T_world_cart, n)
+
+
+class _Grain:
+    def __call__(self, world: WorldState) -> Arrays:
+        return grain_surface(world)
+
+
+@dataclass(frozen=True)
+class _Stream:
+    capacity: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        rng, _ = particles.frame_generators(world)
+        centres = particles.stream_centres(world, rng)
+        return particles.octahedra(
+            centres, particles.STREAM_PARTICLE_SIZE_M, self.capacity, world.boot_world_m
+        )
+
+
+@dataclass(frozen=True)
+class _Dust:
+    capacity: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        _, rng = particles.frame_generators(world)
+        centres = particles.dust_centres(world, rng)
+        return particles.octahedra(
+            centres, world.dust.particle_size_m, self.capacity, world.boot_world_m
+        )
+
+
+# -- the scene --------------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class MeshScene(SceneGeometry):
+    """A :class:`SceneGeometry` made by :func:`build_scene`, with what :func:`update_scene`
+    needs: the specs it was built for, the grain grid shape and one updater per part."""
+
+    specs: tuple[object, ...] = ()
+    grain_shape: tuple[int, int] = (0, 0)
+    updaters: dict[str, Any] = field(default_factory=dict, repr=False)
+
+
+def _specs(world: WorldState) -> tuple[object, ...]:
+    return (world.cart, world.combine, world.tractor, world.dust, world.seed)
+
+
+def _vehicle_parts(world: WorldState, base_dir: Path | None) -> list[tuple[str, LocalPart]]:
+    """(frame, part) of every vehicle part in its own frame, built-in or the user's."""
+    cart, combine, tractor = world.cart, world.combine, world.tractor
+    vehicle_specs: list[tuple[str, MeshFileSpec, Label, str, Callable[[], list[LocalPart]]]] = [
+        ("cart", cart.mesh, Label.CART, "cart_paint", lambda: vehicles.cart_parts(cart)),
+        (
+            "combine",
+            combine.mesh,
+            Label.COMBINE,
+            "combine_paint",
+            lambda: vehicles.combine_parts(combine),
+        ),
+        (
+            "tractor",
+            tractor.mesh,
+            Label.TRACTOR,
+            "tractor_paint",
+            lambda: vehicles.tractor_parts(tractor),
+        ),
+    ]
+    out: list[tuple[str, LocalPart]] = []
+    for frame, mesh, label, material, built_in in vehicle_specs:
+        if mesh.path:
+            parts = [vehicles.user_mesh_part(frame, mesh, base_dir, label, material)]
+        else:
+            parts = built_in()
+        out += [(frame, part) for part in parts]
+    return out
+
+
+def build_scene(
+    world: WorldState,
+    cameras: Sequence[CameraLike] | None = None,
+    *,
+    base_dir: Path | None = None,
+) -> SceneGeometry:
+    """All meshes of ``world`` in the world frame (parts and culling: module docstring).
+
+    ``cameras``: camera-like objects (``K``, ``width``, ``height``, ``T_world_cam``); parts
+    wholly outside all their views are not built. ``base_dir`` resolves relative
+    user mesh paths (the scenario file's folder; the current directory when None).
+    Raises ValueError if a user mesh file is missing or unreadable.
+    """
+    views = None if cameras is None else [_Frustum(c) for c in cameras]
+    scene = MeshScene(specs=_specs(world), grain_shape=world.grain.shape)
+
+    def wanted(box: np.ndarray) -> bool:
+        return views is None or any(v.sees(box) for v in views)
+
+    def add(name: str, label: Label, material: str, faces: np.ndarray, updater: Any) -> None:
+        vertices, normals = updater(world)
+        scene.parts.append(MeshPart(name, label, material, vertices, faces, normals))
+        scene.updaters[name] = updater
+
+    def tile_box(a: int, b: int, height: float) -> np.ndarray:
+        x0, y0 = _tile_origin(world, a, b)
+        return np.array(
+            [[x0 - TILE_M, y0 - TILE_M, 0.0], [x0 + 2 * TILE_M, y0 + 2 * TILE_M, height]]
+        )
+
+    slots = [(a, b) for a in TILE_SLOTS_X for b in TILE_SLOTS_Y]
+    for k, (a, b) in enumerate(slots):
+        if wanted(tile_box(a, b, 0.0)):
+            add(f"ground.{k}", Label.GROUND, "stubble", _GROUND_FACES, _GroundTile(a, b))
+    crop_slots = [(a, b) for a, b in slots if _crop_slot_possible(world, a, b)]
+    for k, (a, b) in enumerate(crop_slots):
+        if wanted(tile_box(a, b, CROP_HEIGHT_M)):
+            add(f"crop.{k}", Label.CROP, "crop", box_faces(CROP_ROWS_PER_TILE), _CropTile(a, b))
+
+    # Draw order: field, cart parts, grain, combine parts, auger, tractor parts, particles.
+    vehicle_parts = _vehicle_parts(world, base_dir)
+    last_of = {frame: part for frame, part in vehicle_parts}
+    for frame, part in vehicle_parts:
+        rigid = _Rigid(frame, part.vertices, part.normals)
+        vertices, _ = rigid(world)
+        if wanted(_box_of(vertices, VIEW_MARGIN_M)):
+            add(part.name, part.label, part.material, part.faces, rigid)
+        if part is last_of.get(frame):
+            extra = {"cart": _add_grain, "combine": _add_auger}.get(frame)
+            if extra is not None:
+                extra(world, wanted, add)
+    _add_particles(world, wanted, add)
+    return scene
+
+
+def _add_grain(world: WorldState, wanted: Any, add: Any) -> None:
+    cart = world.cart
+    top = max(cart.depth_m, float(np.nanmax(world.grain.z, initial=0.0)))
+    corners = _box_corners(
+        (-0.5 * cart.length_m, -0.5 * cart.width_m, 0.0),
+        (0.5 * cart.length_m, 0.5 * cart.width_m, top),
+    )
+    if wanted(_box_of(transform_points(world.T_world_cart, corners), VIEW_MARGIN_M)):
+        nx, ny = world.grain.shape
+        add("grain", Label.GRAIN, "grain", vehicles.grid_faces(nx, ny), _Grain())
+
+
+def _add_auger(world: WorldState, wanted: Any, add: Any) -> None:
+    auger = vehicles.auger_part(world.auger_pivot_world_m, world.boot_world_m)
+    if wanted(_box_of(auger.vertices, VIEW_MARGIN_M)):
+        add("auger", auger.label, auger.material, auger.faces, _Auger())
+
+
+def _stream_box(world: WorldState) -> np.ndarray:
+    """World box of every stream the boot can pour: Eq. 3.2 from the boot down to the
+    ground, widened by the stream radius and the particle size."""
+    boot = particles.boot_cart_m(world)
+    vz = float(np.asarray(world.exit_velocity_cart_mps, dtype=np.float64)[2])
+    T = np.asarray(world.T_world_cart, dtype=np.float64)
+    drop = max(0.0, float(world.boot_world_m[2]))  # to the ground, world z = 0
+    g = GRAVITY_MPS2
+    t_ground = (vz + math.sqrt(vz * vz + 2.0 * g * drop)) / g if drop > 0.0 else 0.0
+    path = particles.trajectory_cart_m(world, np.linspace(0.0, t_ground, 33))
+    pad = particles.STREAM_RADIUS_M + particles.STREAM_PARTICLE_SIZE_M
+    return _box_of(transform_points(T, np.vstack([path, boot])), pad + VIEW_MARGIN_M)
+
+
+def _dust_box(world: WorldState) -> np.ndarray:
+    """World box of the dust cloud wherever the stream lands in or next to the cart."""
+    cart = world.cart
+    r = world.dust.cloud_radius_m
+    corners = _box_corners(
+        (-0.5 * cart.length_m - r, -0.5 * cart.width_m - r, -cart.floor_height_m),
+        (0.5 * cart.length_m + r, 0.5 * cart.width_m + r, cart.depth_m + r),
+    )
+    points = np.vstack(
+        [transform_points(world.T_world_cart, corners), particles.impact_point_world(world)[None]]
+    )
+    return _box_of(points, r + VIEW_MARGIN_M)
+
+
+def _add_particles(world: WorldState, wanted: Any, add: Any) -> None:
+    capacity = particles.STREAM_PARTICLES_AT_MAX_FLOW
+    if wanted(_stream_box(world)):
+        faces = particles.octahedra_faces(capacity)
+        add("grain_stream", Label.GRAIN_STREAM, "grain", faces, _Stream(capacity))
+    capacity = particles.dust_capacity(world)
+    if capacity > 0 and wanted(_dust_box(world)):
+        add("dust", Label.DUST, "dust", particles.octahedra_faces(capacity), _Dust(capacity))
+
+
+def update_scene(scene: SceneGeometry, world: WorldState) -> None:
+    """Move ``scene`` (from :func:`build_scene`) to ``world``, a time of the same scenario,
+    in place: every part's vertices and normals are recomputed into the existing arrays;
+    a part whose arrays changed gets ``version += 1``, the others keep theirs. Vertex and
+    face counts never change (unused particles collapse onto the boot).
+
+    Raises TypeError for a scene not made by :func:`build_scene` and ValueError when
+    ``world`` has other vehicle, dust or seed settings, or another grain grid shape
+    (rebuild the scene then).
+    """
+    if not isinstance(scene, MeshScene):
+        raise TypeError(
+            f"update_scene needs a scene made by build_scene, got {type(scene).__name__}"
+        )
+    if _specs(world) != scene.specs:
+        raise ValueError(
+            "update_scene: world has other cart/combine/tractor/dust/seed settings than the "
+            "scene was built for; build a new scene with build_scene"
+        )
+    if world.grain.shape != scene.grain_shape:
+        raise ValueError(
+            f"update_scene: grain heightmap shape {world.grain.shape} differs from the "
+            f"scene's {scene.grain_shape}; build a new scene with build_scene"
+        )
+    for part in scene.parts:
+        updater = scene.updaters.get(part.name)
+        if updater is None:
+            continue
+        vertices, normals = updater(world)
+        vertices = np.asarray(vertices, dtype=np.float32)
+        normals = np.asarray(normals, dtype=np.float32)
+        if vertices.shape != part.vertices.shape:
+            raise RuntimeError(
+                f"mesh {part.name!r}: vertex count changed from {len(part.vertices)} to "
+                f"{len(vertices)} on update"
+            )
+        if np.array_equal(vertices, part.vertices) and np.array_equal(normals, part.normals):
+            continue
+        part.vertices[...] = vertices
+        part.normals[...] = normals
+        part.version += 1
