@@ -8,8 +8,30 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Protocol
 
 import numpy as np
+
+
+class CameraLike(Protocol):
+    """What renderers read from a camera (duck-typed; ``sensors.PinholeCamera`` is one).
+
+    ``K``: (3, 3) float intrinsics, px, pixel centres at integer coordinates.
+    ``width``, ``height``: image size, px. ``T_world_cam``: (4, 4) float pose, camera
+    (OpenCV optical frame: x right, y down, z forward) → world, m.
+    """
+
+    @property
+    def K(self) -> np.ndarray: ...
+
+    @property
+    def width(self) -> int: ...
+
+    @property
+    def height(self) -> int: ...
+
+    @property
+    def T_world_cam(self) -> np.ndarray: ...
 
 
 class Label(IntEnum):

@@ -58,12 +58,12 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from render import particles, vehicles
-from render.geometry import Label, MeshPart, SceneGeometry
+from render.geometry import CameraLike, Label, MeshPart, SceneGeometry
 from render.vehicles import LocalPart
 from scenes.constants import GRAVITY_MPS2
 from scenes.specs import MeshFileSpec
@@ -91,16 +91,6 @@ GRAIN_SINK_M = 0.01
 #: Bounding boxes are enlarged by this for culling, m (chosen: covers the relative motion
 #: of vehicles and their cameras between rebuilds, e.g. Machine Sync nudges).
 VIEW_MARGIN_M = 1.0
-
-
-class CameraLike(Protocol):
-    """What culling reads from a camera: ``K`` (3, 3) px, ``width``/``height`` px and
-    ``T_world_cam`` (4, 4) (OpenCV optical frame: x right, y down, z forward)."""
-
-    K: Any
-    width: int
-    height: int
-    T_world_cam: Any
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -34,38 +34,17 @@ import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from render.geometry import Label, MeshPart, SceneGeometry
+from render.geometry import CameraLike, Label, MeshPart, SceneGeometry
 
 #: Outputs :meth:`Raycaster.render` can produce.
 SUPPORTED_OUTPUTS: tuple[str, ...] = ("depth", "labels")
 
 #: Open3D's geometry/primitive id for "no hit" (``RaycastingScene.INVALID_ID``).
 _INVALID_ID = np.uint32(0xFFFFFFFF)
-
-
-class CameraLike(Protocol):
-    """What the raycaster needs of a camera (duck-typed; see ``sensors.PinholeCamera``).
-
-    ``K``: (3, 3) float intrinsics, px, pixel centres at integer coordinates.
-    ``width``, ``height``: image size, px. ``T_world_cam``: (4, 4) float pose, camera
-    (OpenCV optical frame: x right, y down, z forward) → world, m.
-    """
-
-    @property
-    def K(self) -> np.ndarray: ...
-
-    @property
-    def width(self) -> int: ...
-
-    @property
-    def height(self) -> int: ...
-
-    @property
-    def T_world_cam(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,10 +225,7 @@ class Raycaster:
         if scene is None:
             from render.meshes import build_scene
 
-            # render.meshes.CameraLike declares settable attributes; ours are read-only
-            # (as on the frozen sensors.PinholeCamera), so mypy needs the list widened.
-            cameras: list[Any] = [camera]
-            scene = build_scene(world, cameras)
+            scene = build_scene(world, [camera])
         width, height = int(camera.width), int(camera.height)
         built = self._current(scene)
         rays = _pixel_rays_local(camera, built.origin_world_m)

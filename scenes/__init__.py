@@ -31,6 +31,14 @@ from scenes.scenario import (
 )
 from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec
 from scenes.unload import AugerPath, UnloadResult, simulate_unload
+from scenes.world import (
+    CameraSpec,
+    DustSpec,
+    LightingSpec,
+    MountSpec,
+    Timeline,
+    WorldState,
+)
 
 __all__ = [
     "IPM_GRID_SHAPE",
@@ -38,8 +46,10 @@ __all__ = [
     "PLANT_NAMES",
     "AntennaState",
     "AugerPath",
+    "CameraSpec",
     "CartSpec",
     "CombineSpec",
+    "DustSpec",
     "FillSettings",
     "FloorSpec",
     "GnssFix",
@@ -51,13 +61,17 @@ __all__ = [
     "GrainSpec",
     "Heightmap",
     "InitialFill",
+    "LightingSpec",
     "MachineSync",
     "MachineSyncParams",
+    "MountSpec",
     "PourResult",
     "Scenario",
     "ScenarioError",
+    "Timeline",
     "TractorSpec",
     "UnloadResult",
+    "WorldState",
     "boot_in_tractor_frame",
     "commanded_location_estimate",
     "extrapolate_fix",

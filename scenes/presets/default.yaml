@@ -29,7 +29,7 @@ dust:
   particle_size_m: 0.012
 cameras:
   - name: ipm                 # the IPM stereo camera on the auger (seed 5.2.1)
-    mount: {kind: auger, along_tube: 0.6, radial_deg: 0.0, pitch_deg: 30.0}
+    mount: {kind: auger, along_tube: 0.7, radial_deg: 0.0, pitch_deg: 24.0}  # chosen: aims at the cart centre line
     width_px: 1280
     height_px: 720
     hfov_deg: 130.0           # seed / DESIGN.md: IPM 130 deg horizontal field of view

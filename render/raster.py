@@ -1,0 +1,670 @@
+"""Offscreen rasterizer: linear colour, metric depth and labels for pinhole cameras.
+
+:class:`Rasterizer` draws a :class:`~render.geometry.SceneGeometry` through OpenGL 3.3
+core on OSMesa (:mod:`render.gl_context`; no window, no pyrender) for any pinhole camera,
+lit by a :class:`~render.lights.LightRig` (from the world's lighting by default).
+
+Formats
+-------
+One framebuffer object per image size (reused; the :data:`MAX_TARGETS` most recent sizes
+are kept), read back into preallocated arrays:
+
+==============  =======================  ================================================
+attachment      format                   content
+==============  =======================  ================================================
+colour 0        ``GL_RGB32F``            linear radiance (``"rgb"``), cleared to 0
+colour 1        ``GL_R32F``              camera-frame z, m (``"depth"``), cleared to NaN
+colour 2        ``GL_R8UI``              :class:`~render.geometry.Label`, cleared to SKY
+depth           ``GL_DEPTH_COMPONENT24``  visibility only (never read back)
+==============  =======================  ================================================
+
+Depth is the camera-frame z of the surface, interpolated from the vertices (not
+reconstructed from the depth buffer), so its precision is float32's. The near plane is
+:data:`NEAR_M` (0.05 m: closer geometry is clipped); the far plane lies just beyond the
+farthest corner of the scene's bounding box. The z-buffer resolves surfaces about
+z²/(near · 2²⁴) apart (1 cm at 100 m).
+
+Projection matches OpenCV at pixel centres: image point (u, v) (``u = fx·x/z + skew·y/z +
+cx``, ``v = fy·y/z + cy``) maps to window coordinates (u + 0.5, v + 0.5), so a point that
+``sensors.PinholeCamera.project`` puts at (u, v) lands in pixel (round(u), round(v)). The
+projection flips y, so row 0 of every output is the top of the image without a copy.
+
+Passes
+------
+1. Sun shadow map (only with ``"rgb"``, a sun above the horizon and ``rig.shadows``):
+   orthographic along the sun, fitted each frame to the part of the scene's bounding box
+   the camera sees within :data:`SHADOW_DISTANCE_M` (the smallest square over rotations
+   about the sun axis), ``GL_DEPTH_COMPONENT32F`` of :data:`SHADOW_MAP_PX`² texels (2.2 cm
+   for the default IPM camera), hardware 2 × 2 bilinear PCF, slope-scaled bias
+   (``glPolygonOffset`` in the pass and a receiver bias of 1 + 1.5·tan θ texels).
+2. Depth and labels of every part with a shader that does nothing else (``GL_LESS``).
+   Without ``"rgb"`` this is the whole frame: no lighting, no shadow pass.
+3. Lit pass (with ``"rgb"``): each visible pixel is shaded once (``GL_EQUAL`` against the
+   depth of pass 2), grouped by shader variant (:class:`render.shaders.LitFeatures`:
+   texture, specular, sun, shadows, spot count, fog are compiled in or out, since
+   llvmpipe pays for both sides of every branch).
+4. Sky (with ``"rgb"``): a full-screen triangle at the far plane, run only where no
+   geometry was drawn.
+
+GPU buffers are cached per :class:`~render.geometry.MeshPart` (by identity and
+``version``): only changed parts are uploaded again, and buffers of parts no longer in
+the scene are freed. Rendering is deterministic: the same scene, camera and lights give
+the same bytes, in any process and with any llvmpipe thread count.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from render import shaders
+from render.geometry import MATERIALS, CameraLike, MeshPart, SceneGeometry
+from render.gl_context import (
+    GLContext,
+    MeshBufferCache,
+    PartBuffers,
+    Program,
+    RenderTarget,
+    ShadowMap,
+    get_context,
+)
+from render.lights import (
+    LightRig,
+    ShadowFit,
+    box_corners,
+    fit_sun_shadow,
+    light_rig,
+    visible_region_points,
+)
+
+if TYPE_CHECKING:
+    from scenes.world import WorldState
+
+#: Outputs :meth:`Rasterizer.render` can produce.
+SUPPORTED_OUTPUTS: tuple[str, ...] = ("rgb", "depth", "labels")
+
+#: Near clipping plane, m along the optical axis (chosen: a lens never sits closer to a
+#: surface it should see; small so the z-buffer still resolves 1 cm at 100 m).
+NEAR_M = 0.05
+
+#: The far plane lies this factor beyond the farthest scene bounding-box corner.
+FAR_MARGIN = 1.01
+
+#: Shadow-map size, texels per side (chosen: with SHADOW_DISTANCE_M, 2.2 cm texels for the
+#: default 130° IPM camera and 1.8 cm for its chase camera).
+SHADOW_MAP_PX = 2048
+
+#: Shadows are fitted to what the camera sees up to this distance from it, m (beyond it
+#: surfaces outside the map read as lit).
+SHADOW_DISTANCE_M = 40.0
+
+#: Slope-scaled depth offset of the shadow pass (glPolygonOffset factor, units).
+SHADOW_POLYGON_OFFSET = (1.5, 2.0)
+
+#: Image sizes whose framebuffers are kept (least recently used ones are freed).
+MAX_TARGETS = 4
+
+#: Shadow-map coordinates from light clip space: [-1, 1]³ → [0, 1]³.
+_CLIP_TO_UNIT = np.array(
+    [[0.5, 0, 0, 0.5], [0, 0.5, 0, 0.5], [0, 0, 0.5, 0.5], [0, 0, 0, 1.0]], dtype=np.float64
+)
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """What the last :meth:`Rasterizer.render` did (for tests and benchmarks).
+
+    ``program``: ``"lit"`` (depth/label pass, then lit shading) or ``"cheap"`` (the
+    depth/label pass only). ``lit_variants``: lit shader variants used (one per set of
+    material and light features, :class:`render.shaders.LitFeatures`).
+    ``shadow_pass``/``sky_pass``: whether those passes ran. ``uploads``: parts whose
+    buffers were (re)uploaded; ``freed``: parts whose buffers were freed. ``draws``:
+    geometry draw calls of the depth/label pass. ``near_m``/``far_m``: clip planes.
+    ``shadow_texel_m``: world size of a shadow texel (NaN without a shadow pass).
+    """
+
+    outputs: tuple[str, ...]
+    program: str
+    lit_variants: int
+    shadow_pass: bool
+    sky_pass: bool
+    uploads: int
+    freed: int
+    draws: int
+    near_m: float
+    far_m: float
+    shadow_texel_m: float
+
+
+@dataclass(frozen=True)
+class _View:
+    """Per-frame camera numbers: float32 position split, rotation, projection."""
+
+    cam_pos: np.ndarray
+    cam_hi: np.ndarray
+    cam_lo: np.ndarray
+    R_world_cam: np.ndarray
+    clip: np.ndarray
+
+    def bind(self, program: Program) -> None:
+        program.vec3("u_cam_hi", self.cam_hi)
+        program.vec3("u_cam_lo", self.cam_lo)
+        program.mat3("u_cam_from_world", self.R_world_cam.T)
+        program.mat4("u_clip_from_cam", self.clip)
+
+
+def clip_from_cam(K: np.ndarray, width: int, height: int, near: float, far: float) -> np.ndarray:
+    """(4, 4) float64 projection from the OpenCV camera frame to GL clip space.
+
+    Image point (u, v) = (fx·x/z + skew·y/z + cx, fy·y/z + cy) maps to window coordinates
+    (u + 0.5, v + 0.5), i.e. to the centre of pixel (u, v) with row 0 at window y = 0 (the
+    first row glReadPixels returns, the top of the image). Clip w = z; NDC z runs from −1
+    at ``near`` to +1 at ``far``.
+    """
+    K = np.asarray(K, dtype=np.float64)
+    fx, skew, cx = K[0]
+    fy, cy = K[1, 1], K[1, 2]
+    P = np.zeros((4, 4))
+    P[0] = [2.0 * fx / width, 2.0 * skew / width, 2.0 * (cx + 0.5) / width - 1.0, 0.0]
+    P[1] = [0.0, 2.0 * fy / height, 2.0 * (cy + 0.5) / height - 1.0, 0.0]
+    P[2] = [0.0, 0.0, (far + near) / (far - near), -2.0 * far * near / (far - near)]
+    P[3] = [0.0, 0.0, 1.0, 0.0]
+    return P
+
+
+def _camera_arrays(camera: CameraLike) -> tuple[np.ndarray, int, int, np.ndarray]:
+    try:
+        K = np.asarray(camera.K, dtype=np.float64)
+        width, height = camera.width, camera.height
+        T = np.asarray(camera.T_world_cam, dtype=np.float64)
+    except AttributeError as err:
+        raise TypeError(
+            f"camera must have K, width, height and T_world_cam (like sensors.PinholeCamera), "
+            f"got {type(camera).__name__}: {err}"
+        ) from err
+    if int(width) != width or int(height) != height or width < 1 or height < 1:
+        raise ValueError(f"camera size must be positive whole pixels, got {width!r} x {height!r}")
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"camera K must be a finite (3, 3) matrix with fx, fy > 0, got\n{K}")
+    if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
+        raise ValueError(f"camera K must be upper triangular with K[2, 2] = 1, got\n{K}")
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"camera T_world_cam must be a finite (4, 4) pose, got {T.shape}")
+    return K, int(width), int(height), T
+
+
+def _check_outputs(outputs: Sequence[str] | str) -> tuple[str, ...]:
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    asked = tuple(outputs)
+    unknown = [o for o in asked if o not in SUPPORTED_OUTPUTS]
+    if unknown or not asked:
+        raise ValueError(
+            f"outputs must be a non-empty subset of {', '.join(map(repr, SUPPORTED_OUTPUTS))}; "
+            f"got {asked!r}"
+        )
+    return tuple(o for o in SUPPORTED_OUTPUTS if o in asked)
+
+
+def _split_f32(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """float64 (3,) → float32 high part and float32 remainder (hi + lo ≈ x to ~1e-14 m)."""
+    x = np.asarray(x, dtype=np.float64)
+    hi = x.astype(np.float32)
+    return hi, (x - hi.astype(np.float64)).astype(np.float32)
+
+
+def _in_clip_box(clip_from_rel: np.ndarray, box_rel: np.ndarray) -> bool:
+    """Whether a (2, 3) box may reach the clip volume of an orthographic projection (it
+    is certainly outside when all its corners lie beyond one of the six planes)."""
+    corners = box_corners(box_rel) @ clip_from_rel[:3, :3].T + clip_from_rel[:3, 3]
+    return not bool(np.any(corners.min(axis=0) > 1.0) or np.any(corners.max(axis=0) < -1.0))
+
+
+class Rasterizer:
+    """OpenGL (OSMesa) renderer of colour, depth and labels for pinhole cameras.
+
+    Parameters
+    ----------
+    shadow_map_px:
+        Sun shadow-map resolution, texels per side.
+    shadow_distance_m:
+        Shadows are fitted to what the camera sees within this distance of it, m.
+
+    Creating a Rasterizer touches no GL; the process's OSMesa context
+    (:func:`render.gl_context.get_context`) is created on the first :meth:`render`. Use
+    one Rasterizer per process (or several; they share the context). Call :meth:`close`
+    to free its GPU memory early.
+    """
+
+    def __init__(
+        self,
+        shadow_map_px: int = SHADOW_MAP_PX,
+        shadow_distance_m: float = SHADOW_DISTANCE_M,
+    ) -> None:
+        if int(shadow_map_px) != shadow_map_px or not 16 <= shadow_map_px <= 16384:
+            raise ValueError(
+                f"shadow_map_px must be a whole number in [16, 16384], got {shadow_map_px!r}"
+            )
+        if not (math.isfinite(shadow_distance_m) and shadow_distance_m > NEAR_M):
+            raise ValueError(f"shadow_distance_m must be > {NEAR_M} m, got {shadow_distance_m!r}")
+        self.shadow_map_px = int(shadow_map_px)
+        self.shadow_distance_m = float(shadow_distance_m)
+        self.last_frame: FrameInfo | None = None
+        self._ctx: GLContext | None = None
+        self._programs: dict[tuple[str, shaders.LitFeatures | None], Program] = {}
+        self._meshes = MeshBufferCache()
+        self._targets: OrderedDict[tuple[int, int], RenderTarget] = OrderedDict()
+        self._shadow_map: ShadowMap | None = None
+        self._empty_vao = 0
+
+    # -- public ----------------------------------------------------------------------
+
+    def render(
+        self,
+        world: WorldState | SceneGeometry | None,
+        camera: CameraLike,
+        outputs: Sequence[str] = SUPPORTED_OUTPUTS,
+        *,
+        scene: SceneGeometry | None = None,
+        lights: LightRig | None = None,
+        copy: bool = True,
+    ) -> dict[str, np.ndarray]:
+        """Render one frame.
+
+        Parameters
+        ----------
+        world:
+            The :class:`scenes.WorldState` (lights come from it via
+            :func:`render.lights.light_rig`), or a :class:`SceneGeometry` (then ``lights``
+            is needed for ``"rgb"``), or None with ``scene`` given.
+        camera:
+            A pinhole camera (``K``, ``width``, ``height``, ``T_world_cam``).
+        outputs:
+            Any non-empty subset of ``("rgb", "depth", "labels")``; only these are
+            computed (without ``"rgb"`` no lighting is evaluated and no shadow pass runs).
+        scene:
+            The meshes to draw, used as is. Default: ``render.meshes.build_scene(world,
+            [camera])`` — for a sequence of frames build it once and pass it (with
+            ``render.meshes.update_scene``), so unchanged parts are not uploaded again.
+        lights:
+            Overrides the lights of ``world``.
+        copy:
+            Return fresh arrays (default). With False the arrays are the renderer's
+            readback buffers, overwritten by the next render of the same size.
+
+        Returns
+        -------
+        dict with the asked keys only:
+            ``rgb``: (H, W, 3) float32 linear radiance (relative units, >= 0).
+            ``depth``: (H, W) float32 m along the optical axis, NaN where nothing was hit.
+            ``labels``: (H, W) uint8 :class:`~render.geometry.Label`, ``SKY`` where nothing.
+            Row 0 is the top of the image.
+        """
+        asked = _check_outputs(outputs)
+        if isinstance(world, SceneGeometry):
+            if scene is not None:
+                raise ValueError("give the scene either as the first argument or as scene=")
+            scene, world = world, None
+        if scene is None:
+            if world is None:
+                raise ValueError("render needs a WorldState or a scene= (SceneGeometry)")
+            from render.meshes import build_scene
+
+            scene = build_scene(world, [camera])
+        want_rgb = "rgb" in asked
+        rig: LightRig | None = None
+        if want_rgb:
+            if lights is not None:
+                rig = lights
+            elif world is not None:
+                rig = light_rig(world)
+            else:
+                raise ValueError('outputs include "rgb": give a WorldState or lights= (LightRig)')
+            if len(rig.spots) > shaders.MAX_SPOT_LIGHTS:
+                raise ValueError(
+                    f"at most {shaders.MAX_SPOT_LIGHTS} spot lights, got {len(rig.spots)}"
+                )
+        K, width, height, T_world_cam = _camera_arrays(camera)
+
+        ctx = self._context()
+        with ctx.lock:
+            ctx.make_current()
+            return self._render(ctx, scene, K, width, height, T_world_cam, asked, rig, copy)
+
+    def gl_object_counts(self) -> dict[str, int]:
+        """Live GL objects this renderer owns, by kind: ``buffers``, ``vertex_arrays``,
+        ``textures``, ``renderbuffers``, ``framebuffers``, ``programs``."""
+        meshes = self._meshes.counts()
+        shadow = 1 if self._shadow_map is not None else 0
+        return {
+            "buffers": meshes["buffers"],
+            "vertex_arrays": meshes["vertex_arrays"] + (1 if self._empty_vao else 0),
+            "textures": shadow,
+            "renderbuffers": sum(len(t.renderbuffers) for t in self._targets.values()),
+            "framebuffers": len(self._targets) + shadow,
+            "programs": len(self._programs),
+        }
+
+    def close(self) -> None:
+        """Free every GL object of this renderer (it can render again afterwards)."""
+        if self._ctx is None:
+            return
+        ctx = self._ctx
+        with ctx.lock:
+            ctx.make_current()
+            gl = ctx.gl
+            self._meshes.clear(gl)
+            for target in self._targets.values():
+                target.delete(gl)
+            self._targets.clear()
+            if self._shadow_map is not None:
+                self._shadow_map.delete(gl)
+                self._shadow_map = None
+            if self._empty_vao:
+                gl.glDeleteVertexArrays(1, [self._empty_vao])
+                self._empty_vao = 0
+            for program in self._programs.values():
+                program.delete()
+            self._programs.clear()
+
+    def __enter__(self) -> Rasterizer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- frame -----------------------------------------------------------------------
+
+    def _render(
+        self,
+        ctx: GLContext,
+        scene: SceneGeometry,
+        K: np.ndarray,
+        width: int,
+        height: int,
+        T_world_cam: np.ndarray,
+        asked: tuple[str, ...],
+        rig: LightRig | None,
+        copy: bool,
+    ) -> dict[str, np.ndarray]:
+        gl = ctx.gl
+        uploads, freed = self._meshes.sync(gl, scene.parts)
+        drawn = [(part, self._meshes[part]) for part in scene.parts]
+        drawn = [(part, entry) for part, entry in drawn if entry.n_indices]
+        cam_pos = T_world_cam[:3, 3].copy()
+        box_rel = self._scene_box([entry for _, entry in drawn]) - cam_pos
+        far = self._far(box_rel, T_world_cam[:3, :3])
+        cam_hi, cam_lo = _split_f32(cam_pos)
+        view = _View(
+            cam_pos,
+            cam_hi,
+            cam_lo,
+            T_world_cam[:3, :3],
+            clip_from_cam(K, width, height, NEAR_M, far),
+        )
+
+        shadow: ShadowFit | None = None
+        if rig is not None and rig.has_sun and rig.shadows and drawn:
+            shadow = self._shadow_pass(gl, drawn, K, width, height, view, box_rel, rig)
+
+        target = self._target(gl, width, height)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, target.fbo)
+        gl.glViewport(0, 0, width, height)
+        gl.glDisable(gl.GL_BLEND)
+        gl.glDisable(gl.GL_CULL_FACE)
+        gl.glEnable(gl.GL_DEPTH_TEST)
+        gl.glDepthFunc(gl.GL_LESS)
+        gl.glDepthMask(gl.GL_TRUE)
+        self._draw_buffers(gl, asked)
+        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, dtype=np.float32))
+        gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
+        gl.glClearBufferuiv(gl.GL_COLOR, 2, np.zeros(4, dtype=np.uint32))
+
+        # Depth and labels (the whole job without "rgb"): the first surface along each
+        # pixel's ray wins (GL_LESS; scene order on exact ties).
+        self._cheap_pass(gl, drawn, view)
+        variants = 0
+        if rig is not None:
+            # Shade each visible pixel once: GL_EQUAL against the depth just written, so
+            # overdraw costs only the cheap pass. Both passes run SCENE_VERTEX, whose
+            # gl_Position is invariant, so their depths are bit-identical.
+            self._draw_buffers(gl, ("rgb",))
+            gl.glDepthFunc(gl.GL_EQUAL)
+            gl.glDepthMask(gl.GL_FALSE)
+            variants = self._lit_pass(gl, drawn, view, rig, shadow)
+            gl.glDepthFunc(gl.GL_LEQUAL)
+            self._sky_pass(gl, rig, K, view.R_world_cam)
+            gl.glDepthMask(gl.GL_TRUE)
+            gl.glDepthFunc(gl.GL_LESS)
+
+        out = {}
+        for name in asked:
+            array = target.read(gl, name)
+            out[name] = array.copy() if copy else array
+        gl.glBindVertexArray(0)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
+        self.last_frame = FrameInfo(
+            outputs=asked,
+            program="lit" if rig is not None else "cheap",
+            lit_variants=variants,
+            shadow_pass=shadow is not None,
+            sky_pass=rig is not None,
+            uploads=uploads,
+            freed=freed,
+            draws=len(drawn),
+            near_m=NEAR_M,
+            far_m=far,
+            shadow_texel_m=shadow.texel_m if shadow is not None else math.nan,
+        )
+        return out
+
+    @staticmethod
+    def _draw_buffers(gl: Any, outputs: tuple[str, ...]) -> None:
+        """Route fragment outputs 0-2 to the attachments of ``outputs`` (others dropped)."""
+        slots = [
+            gl.GL_COLOR_ATTACHMENT0 + i if name in outputs else gl.GL_NONE
+            for i, name in enumerate(SUPPORTED_OUTPUTS)
+        ]
+        gl.glDrawBuffers(3, np.array(slots, dtype=np.uint32))
+
+    def _cheap_pass(self, gl: Any, drawn: list[tuple[MeshPart, PartBuffers]], view: _View) -> None:
+        """Depth and label of every part, no lighting."""
+        program = self._program(gl, "cheap")
+        program.use()
+        view.bind(program)
+        label = -1
+        for part, entry in drawn:
+            if int(part.label) != label:
+                label = int(part.label)
+                program.u1("u_label", label)
+            entry.draw(gl)
+
+    def _lit_pass(
+        self,
+        gl: Any,
+        drawn: list[tuple[MeshPart, PartBuffers]],
+        view: _View,
+        rig: LightRig,
+        shadow: ShadowFit | None,
+    ) -> int:
+        """Radiance of every part, grouped by shader variant; returns the variant count."""
+        groups: dict[shaders.LitFeatures, list[tuple[MeshPart, PartBuffers]]] = {}
+        for part, entry in drawn:
+            material = MATERIALS[part.material]
+            features = shaders.LitFeatures(
+                texture=shaders.TEXTURE_CODES.get(material.texture, 0),
+                specular=material.specular > 0.0,
+                sun=rig.has_sun,
+                shadows=shadow is not None,
+                spots=len(rig.spots),
+                fog=rig.fog_density_per_m > 0.0,
+            )
+            groups.setdefault(features, []).append((part, entry))
+        for features, members in groups.items():
+            program = self._program(gl, "lit", features)
+            program.use()
+            view.bind(program)
+            self._set_lights(gl, program, rig, shadow, view.cam_pos)
+            current = ""
+            for part, entry in members:
+                if part.material != current:
+                    current = part.material
+                    material = MATERIALS[current]
+                    program.vec3("u_albedo", material.albedo)
+                    program.f1("u_specular", material.specular)
+                    program.f1("u_shininess", material.shininess)
+                    program.f1("u_texture_scale_m", material.texture_scale_m)
+                entry.draw(gl)
+        return len(groups)
+
+    def _set_lights(
+        self,
+        gl: Any,
+        program: Program,
+        rig: LightRig,
+        shadow: ShadowFit | None,
+        cam_pos: np.ndarray,
+    ) -> None:
+        program.vec3("u_sun_dir", rig.sun_direction_world)
+        program.vec3("u_sun_rgb", rig.sun_rgb if rig.has_sun else (0.0, 0.0, 0.0))
+        if shadow is not None and self._shadow_map is not None:
+            gl.glActiveTexture(gl.GL_TEXTURE0)
+            gl.glBindTexture(gl.GL_TEXTURE_2D, self._shadow_map.texture)
+            program.i1("u_shadow_map", 0)
+            program.mat4("u_shadow_from_rel", _CLIP_TO_UNIT @ shadow.clip_from_rel)
+            program.f1("u_shadow_texel_m", shadow.texel_m)
+            program.f1("u_shadow_depth_m", shadow.depth_range_m)
+        program.vec3("u_ambient_up", rig.ambient_up_rgb)
+        program.vec3("u_ambient_down", rig.ambient_down_rgb)
+        if rig.spots:
+            program.vec3("u_spot_pos", [s.position_world_m - cam_pos for s in rig.spots])
+            program.vec3("u_spot_dir", [s.direction_world for s in rig.spots])
+            program.vec3("u_spot_rgb", [s.radiance_rgb for s in rig.spots])
+            program.vec2(
+                "u_spot_cos",
+                [
+                    (
+                        math.cos(math.radians(s.cone_half_angle_deg)),
+                        math.cos(math.radians(s.inner_half_angle_deg)),
+                    )
+                    for s in rig.spots
+                ],
+            )
+        if rig.fog_density_per_m > 0.0:
+            program.f1("u_fog_density", rig.fog_density_per_m)
+            program.vec3("u_fog_rgb", rig.fog_rgb)
+            program.vec3("u_fog_sun_rgb", rig.fog_sun_rgb if rig.has_sun else (0.0, 0.0, 0.0))
+            program.f1("u_fog_sun_exponent", rig.fog_sun_exponent)
+
+    def _sky_pass(self, gl: Any, rig: LightRig, K: np.ndarray, R_world_cam: np.ndarray) -> None:
+        """Sky radiance on the pixels no geometry covered (depth test GL_LEQUAL at the far
+        plane against the cleared depth)."""
+        sky = self._program(gl, "sky")
+        sky.use()
+        sky.mat3("u_world_from_pixel", R_world_cam @ np.linalg.inv(K))
+        sky.vec3("u_zenith_rgb", rig.sky_zenith_rgb)
+        sky.vec3("u_horizon_rgb", rig.sky_horizon_rgb)
+        sky.vec3("u_ground_rgb", rig.sky_ground_rgb)
+        sky.vec3("u_sun_dir", rig.sun_direction_world)
+        sun_up = rig.has_sun
+        sky.f1("u_sun_disc_cos", math.cos(math.radians(rig.sun_disc_radius_deg)))
+        sky.vec3("u_sun_disc_rgb", rig.sun_disc_rgb if sun_up else (0.0, 0.0, 0.0))
+        sky.vec3("u_sun_glow_rgb", rig.sun_glow_rgb if sun_up else (0.0, 0.0, 0.0))
+        sky.f1("u_sun_glow_exponent", rig.sun_glow_exponent)
+        if not self._empty_vao:
+            self._empty_vao = int(gl.glGenVertexArrays(1))
+        gl.glBindVertexArray(self._empty_vao)
+        gl.glDrawArrays(gl.GL_TRIANGLES, 0, 3)
+
+    def _shadow_pass(
+        self,
+        gl: Any,
+        drawn: list[tuple[MeshPart, PartBuffers]],
+        K: np.ndarray,
+        width: int,
+        height: int,
+        view: _View,
+        box_rel: np.ndarray,
+        rig: LightRig,
+    ) -> ShadowFit | None:
+        """Render the sun's shadow map fitted to the visible region (None: nothing seen)."""
+        visible = visible_region_points(
+            K, width, height, view.R_world_cam, box_rel, NEAR_M, self.shadow_distance_m
+        )
+        if len(visible) == 0:
+            return None
+        fit = fit_sun_shadow(rig.sun_direction_world, visible, box_rel, self.shadow_map_px)
+        if self._shadow_map is None:
+            self._shadow_map = ShadowMap.create(gl, self.shadow_map_px)
+        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, self._shadow_map.fbo)
+        gl.glViewport(0, 0, self.shadow_map_px, self.shadow_map_px)
+        gl.glEnable(gl.GL_DEPTH_TEST)
+        gl.glDepthFunc(gl.GL_LESS)
+        gl.glDepthMask(gl.GL_TRUE)
+        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
+        gl.glEnable(gl.GL_POLYGON_OFFSET_FILL)
+        gl.glPolygonOffset(*SHADOW_POLYGON_OFFSET)
+        program = self._program(gl, "shadow")
+        program.use()
+        program.vec3("u_cam_hi", view.cam_hi)
+        program.vec3("u_cam_lo", view.cam_lo)
+        program.mat4("u_clip_from_rel", fit.clip_from_rel)
+        for _, entry in drawn:
+            if _in_clip_box(fit.clip_from_rel, entry.bounds - view.cam_pos):
+                entry.draw(gl)
+        gl.glDisable(gl.GL_POLYGON_OFFSET_FILL)
+        return fit
+
+    # -- resources -------------------------------------------------------------------
+
+    def _context(self) -> GLContext:
+        if self._ctx is None:
+            self._ctx = get_context()
+        return self._ctx
+
+    def _program(self, gl: Any, name: str, features: shaders.LitFeatures | None = None) -> Program:
+        key = (name, features)
+        program = self._programs.get(key)
+        if program is None:
+            if name == "lit":
+                vertex = shaders.SCENE_VERTEX
+                fragment = shaders.lit_fragment(features or shaders.LitFeatures())
+            else:
+                vertex, fragment = {
+                    "cheap": (shaders.SCENE_VERTEX, shaders.CHEAP_FRAGMENT),
+                    "shadow": (shaders.SHADOW_VERTEX, shaders.SHADOW_FRAGMENT),
+                    "sky": (shaders.SKY_VERTEX, shaders.SKY_FRAGMENT),
+                }[name]
+            program = Program(gl, name, vertex, fragment)
+            self._programs[key] = program
+        return program
+
+    def _target(self, gl: Any, width: int, height: int) -> RenderTarget:
+        key = (width, height)
+        target = self._targets.get(key)
+        if target is None:
+            while len(self._targets) >= MAX_TARGETS:
+                _, oldest = self._targets.popitem(last=False)
+                oldest.delete(gl)
+            target = self._targets[key] = RenderTarget.create(gl, width, height)
+        self._targets.move_to_end(key)
+        return target
+
+    @staticmethod
+    def _scene_box(entries: list[PartBuffers]) -> np.ndarray:
+        if not entries:
+            return np.zeros((2, 3))
+        stacked = np.stack([e.bounds for e in entries])
+        return np.stack([stacked[:, 0].min(axis=0), stacked[:, 1].max(axis=0)])
+
+    @staticmethod
+    def _far(box_rel: np.ndarray, R_world_cam: np.ndarray) -> float:
+        """Far plane: just beyond the scene box's farthest corner along the axis."""
+        z = box_corners(box_rel) @ R_world_cam[:, 2]
+        return max(float(z.max()) * FAR_MARGIN, 10.0 * NEAR_M, NEAR_M + 1.0)
