@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from benchmark.__main__ import Reporter
 
 RESOLUTIONS = ((640, 360), (1280, 720), (1920, 1080))
-QUICK_RESOLUTIONS = ((640, 360),)
+QUICK_RESOLUTIONS = ((1280, 720),)
 FRAMES = 10
 QUICK_FRAMES = 2
 MEMORY_FRAMES = 2000
@@ -147,8 +147,7 @@ def run(quick: bool, peer: bool, reporter: Reporter) -> dict[str, Any]:
         if k + 1 == MEMORY_WARMUP_FRAMES or (baseline is None and k + 1 == n_frames):
             baseline = _rss_mb()
     rss_growth = _rss_mb() - (baseline or 0.0)
-    by_res = {r["resolution"]: r for r in rows}
-    main_row = by_res.get("1280x720", rows[0])
+    main_row = next(r for r in rows if r["resolution"] == "1280x720")
     return {
         "ms_720p_rgb_depth_labels": main_row["ms_raster_rgb_depth_labels"],
         "ratio_vs_pyrender_720p": main_row.get("ratio_vs_pyrender"),

@@ -13,6 +13,7 @@ from scenes.gnss import (
     relative_vector,
 )
 from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
+from scenes.imaging import ExposureSpec, ImagingSpec, LensDustSpec, NoiseSpec, RainSpec
 from scenes.machine_sync import (
     PLANT_COEFFICIENTS,
     PLANT_NAMES,
@@ -34,6 +35,7 @@ from scenes.unload import AugerPath, UnloadResult, simulate_unload
 from scenes.world import (
     CameraSpec,
     DustSpec,
+    LidarMountSpec,
     LightingSpec,
     MountSpec,
     Timeline,
@@ -50,6 +52,7 @@ __all__ = [
     "CartSpec",
     "CombineSpec",
     "DustSpec",
+    "ExposureSpec",
     "FillSettings",
     "FloorSpec",
     "GnssFix",
@@ -60,12 +63,17 @@ __all__ = [
     "GrainFillModel",
     "GrainSpec",
     "Heightmap",
+    "ImagingSpec",
     "InitialFill",
+    "LensDustSpec",
+    "LidarMountSpec",
     "LightingSpec",
     "MachineSync",
     "MachineSyncParams",
     "MountSpec",
+    "NoiseSpec",
     "PourResult",
+    "RainSpec",
     "Scenario",
     "ScenarioError",
     "Timeline",

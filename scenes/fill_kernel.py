@@ -12,8 +12,9 @@ The pour, for an offset x (Δh of Eq. 3.7) of the tended cone c_i:
   neighbour at any offset; into a neighbour that is not lower only once the cell has
   been raised to that neighbour's height, i.e. from the offset x_e = h_q − c_p on (the
   corrected Eq. 3.5: ≤, but only from grain that is actually there). Ground cells stand
-  at the rim height for this purpose (grain leaves the cart only over the rim), take
-  grain like any cell and pass it nowhere: what they take is spilled;
+  at the pile's free continuation past the wall (see :func:`continue_past_wall`): grain
+  leaves the cart only over the rim, passes on only to ground cells, and what ground
+  cells take is spilled;
 - offsets are visited in increasing order. Where opening an edge would at once bring
   in cells below the cone (a ridge with lower ground behind it), the volume cannot be
   held at a single offset: the near side is filled exactly to the ridge and the rest
@@ -340,6 +341,52 @@ def make_work(n_cells: int) -> tuple:
         np.empty(n_cells, dtype=np.int64),
         np.empty(4, dtype=np.int64),
     )
+
+
+@numba.njit(cache=True)
+def continue_past_wall(
+    height: np.ndarray,
+    interior: np.ndarray,
+    ny: int,
+    rim_z: float,
+    step: float,
+    work: np.ndarray,
+) -> None:
+    """Set the ground cells to the pile's free continuation beyond the wall.
+
+    A ground cell stands at max(rim, level of its highest neighbour − ``step``) with
+    ``step`` = d·tan α: at the rim, except where grain heaped above the rim at the wall
+    continues outward at repose. Pouring onto the pile then puts on a ground cell what
+    that continuation would hold (and that is spilled): never a hollow under the cone,
+    never a wall. (NX·NY,) ``height`` is updated in place on ground cells only; ``work``
+    is (NX·NY,) int64 scratch.
+    """
+    n_cells = height.shape[0]
+    nb = np.empty(4, dtype=np.int64)
+    n_work = 0
+    for c in range(n_cells):
+        if not interior[c]:
+            height[c] = rim_z
+    for p in range(n_cells):
+        if not interior[p] or height[p] - step <= rim_z:
+            continue
+        k = _neighbours(p, n_cells, ny, nb)
+        for m in range(k):
+            q = nb[m]
+            if not interior[q] and height[p] - step > height[q]:
+                height[q] = height[p] - step
+                work[n_work] = q
+                n_work += 1
+    while n_work > 0:
+        n_work -= 1
+        p = work[n_work]
+        k = _neighbours(p, n_cells, ny, nb)
+        for m in range(k):
+            q = nb[m]
+            if not interior[q] and height[p] - step > height[q]:
+                height[q] = height[p] - step
+                work[n_work] = q
+                n_work += 1
 
 
 @numba.njit(cache=True)

@@ -28,7 +28,7 @@ import numpy as np
 from scipy import ndimage, special
 
 from scenes.constants import FILL_CELL_M, GRAVITY_MPS2
-from scenes.fill_kernel import make_work, pour_kernel, relax_slopes
+from scenes.fill_kernel import continue_past_wall, make_work, pour_kernel, relax_slopes
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, GrainSpec
 
@@ -197,6 +197,7 @@ class GrainFillModel:
         self._work = make_work(self._interior_flat.size)
         self._relax_queued = np.zeros(self._interior_flat.size, dtype=bool)
         self._relax_work = np.empty(self._interior_flat.size, dtype=np.int64)
+        self._continue_past_wall()
 
     # -- grid geometry -------------------------------------------------------------------
 
@@ -272,6 +273,7 @@ class GrainFillModel:
             floor = self._base[self.interior_slice]
             z = np.where(grid.valid, grid.z.astype(np.float64), floor)
             self._height[self.interior_slice] = np.maximum(z, floor)
+        self._continue_past_wall()
         self._poured_m3 = 0.0
         self._spilled_m3 = 0.0
 
@@ -296,6 +298,7 @@ class GrainFillModel:
         if cell is None or not self._interior[cell]:
             self._spilled_m3 += volume
             self._jostle_for(duration)
+            self._continue_past_wall()
             return PourResult(
                 impact, volume, 0.0, volume, 0.0, np.array([impact]), np.array([volume]), 0
             )
@@ -311,6 +314,7 @@ class GrainFillModel:
         spilled = float(np.sum(spill_cell_m3))
         self._spilled_m3 += spilled
         self._jostle_for(duration)
+        self._continue_past_wall()
         xs, ys = self._full_centres()
         ii, jj = np.divmod(touched[ground], self._full_shape[1])
         spill_xy = np.stack([xs[ii], ys[jj]], axis=1) if len(ii) else np.zeros((0, 2))
@@ -432,6 +436,16 @@ class GrainFillModel:
         in_wall = (ax <= hx + w) & (ay <= hy + w) & ((ax > hx) | (ay > hy))
         surface[in_wall] = np.maximum(surface[in_wall], self.rim_z_m)
         return surface, in_wall
+
+    def _continue_past_wall(self) -> None:
+        continue_past_wall(
+            self._height.ravel(),
+            self._interior_flat,
+            self._full_shape[1],
+            self.rim_z_m,
+            self.cell_m * self._tan_front,
+            self._relax_work,
+        )
 
     def _jostle_for(self, duration_s: float) -> None:
         if duration_s > 0.0:

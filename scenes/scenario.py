@@ -31,7 +31,14 @@ from scenes.fill_model import CELL_RANGE_M, GrainFillModel
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec, bounds
 from scenes.unload import AugerPath
-from scenes.world import CameraSpec, DustSpec, LightingSpec, Timeline, WorldState
+from scenes.world import (
+    CameraSpec,
+    DustSpec,
+    LidarMountSpec,
+    LightingSpec,
+    Timeline,
+    WorldState,
+)
 
 PRESET_DIR = Path(__file__).parent / "presets"
 #: Spec sections that can name a preset from ``presets/<section>/``.
@@ -85,6 +92,7 @@ class Scenario:
     lighting: LightingSpec = field(default_factory=LightingSpec)
     dust: DustSpec = field(default_factory=DustSpec)
     cameras: tuple[CameraSpec, ...] = ()
+    lidars: tuple[LidarMountSpec, ...] = ()
     source: str = ""
 
     def camera(self, name: str | None = None) -> CameraSpec:

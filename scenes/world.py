@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from scenes.heightmap import Heightmap
+from scenes.imaging import ImagingSpec
 from scenes.specs import CartSpec, CombineSpec, TractorSpec, bounds
 
 if TYPE_CHECKING:
@@ -98,6 +99,18 @@ class CameraSpec:
     height_px: int = field(default=720, metadata=bounds(8, 8192, unit="px"))
     hfov_deg: float = field(default=90.0, metadata=bounds(1.0, 170.0, unit="deg"))
     baseline_m: float = field(default=0.0, metadata=bounds(0.0, 2.0, unit="m"))
+    imaging: ImagingSpec = field(default_factory=ImagingSpec)
+
+
+@dataclass(frozen=True)
+class LidarMountSpec:
+    """A LiDAR in the scene: a ``sensors`` LiDAR preset at a mount, with optional
+    overrides of its range noise (``range_noise_m`` < 0 keeps the preset's)."""
+
+    name: str = "lidar"
+    preset: str = "ouster_os0_64"
+    mount: MountSpec = field(default_factory=MountSpec)
+    range_noise_m: float = field(default=-1.0, metadata=bounds(-1.0, 10.0, unit="m"))
 
 
 @dataclass(frozen=True, eq=False)

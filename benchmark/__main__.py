@@ -1,0 +1,193 @@
+"""``python -m benchmark NAME``: run one benchmark and report what it measured.
+
+Each benchmark is a module in this package registered in :data:`BENCHMARKS`. The module
+provides ``main(args, reporter) -> int`` and, optionally, ``add_arguments(parser)`` for its
+own options; every benchmark gets the common options ``--json``, ``--quick`` and
+``--results PATH``. A benchmark never prints: it hands lines, its JSON figures and its
+``RESULTS.md`` section to the :class:`Reporter`, the one place output leaves the package.
+Adding a benchmark is one module and one line in :data:`BENCHMARKS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib
+import json
+import math
+import os
+import platform
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+#: Registered benchmarks: subcommand -> (module, one-line help).
+BENCHMARKS: dict[str, tuple[str, str]] = {
+    "fill": (
+        "benchmark.fill",
+        "grain fill model: real-time factor, speedup over a straightforward peer, "
+        "cell size / time step trade",
+    ),
+    "render": (
+        "benchmark.render",
+        "rasterizer, raycaster and pyrender per output set and resolution; memory growth",
+    ),
+}
+
+#: Header of a results file created from scratch.
+RESULTS_HEADER = (
+    "# Benchmark results\n\n"
+    "Each section is written by `python -m benchmark NAME --results benchmark/RESULTS.md`;\n"
+    "edit the benchmark, not the numbers.\n"
+)
+
+
+class Reporter:
+    """Where benchmark output goes: human-readable lines and progress to ``out`` / ``err``,
+    the figures as one JSON object on the last line of ``out`` in JSON mode, and a section
+    of a markdown results file."""
+
+    def __init__(self, json_mode: bool, out: TextIO | None = None, err: TextIO | None = None):
+        self.json_mode = json_mode
+        self._out = sys.stdout if out is None else out
+        self._err = sys.stderr if err is None else err
+
+    def line(self, text: str = "") -> None:
+        """One line (or several, newline-separated) of the human-readable report."""
+        print(text, file=self._out, flush=True)
+
+    def progress(self, text: str) -> None:
+        """A progress note while a benchmark runs (stderr, so stdout stays parseable)."""
+        print(text, file=self._err, flush=True)
+
+    def figures(self, payload: dict[str, Any]) -> None:
+        """In JSON mode, write ``payload`` as one JSON line; it must be the last output."""
+        if self.json_mode:
+            _check_finite(payload, "figures")
+            self.line(json.dumps(payload, allow_nan=False, sort_keys=False))
+
+    @staticmethod
+    def table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+        """A markdown table (also readable as plain text) of already-formatted cells."""
+        widths = [len(h) for h in headers]
+        for row in rows:
+            if len(row) != len(headers):
+                raise ValueError(f"table row needs {len(headers)} cells, got {len(row)}: {row}")
+            widths = [max(w, len(c)) for w, c in zip(widths, row, strict=True)]
+
+        def fmt(cells: Sequence[str]) -> str:
+            return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) + " |"
+
+        rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+        return "\n".join([fmt(headers), rule, *(fmt(r) for r in rows)])
+
+    @staticmethod
+    def machine() -> dict[str, str | int]:
+        """The machine a benchmark ran on: UTC date, CPU model, cores, 1-minute load
+        average now, library versions."""
+        import numpy
+
+        versions: dict[str, str] = {"numpy": numpy.__version__}
+        try:
+            import numba
+
+            versions["numba"] = numba.__version__
+        except ImportError:
+            versions["numba"] = "not installed"
+        return {
+            "date_utc": datetime.datetime.now(datetime.UTC).date().isoformat(),
+            "cpu": _cpu_model(),
+            "cores": len(os.sched_getaffinity(0)),
+            "load_avg_1m": f"{os.getloadavg()[0]:.2f}",
+            "python": platform.python_version(),
+            **versions,
+        }
+
+    def write_section(self, path: Path, name: str, body: str) -> None:
+        """Replace the ``## name`` section of the markdown file ``path`` by ``body`` (the
+        text under the heading), leaving every other section as it was; append the section
+        when absent and create the file with :data:`RESULTS_HEADER` when missing."""
+        text = path.read_text(encoding="utf-8") if path.exists() else RESULTS_HEADER
+        section = f"## {name}\n\n{body.strip()}\n"
+        heading = re.compile(rf"^## {re.escape(name)}[ \t]*$", re.MULTILINE)
+        found = heading.search(text)
+        if found is None:
+            text = text.rstrip("\n") + "\n\n" + section
+        else:
+            following = re.compile(r"^## ", re.MULTILINE).search(text, found.end())
+            end = len(text) if following is None else following.start()
+            rest = text[end:]
+            text = text[: found.start()] + section + ("\n" + rest if rest else "")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+        self.progress(f"wrote the '## {name}' section of {path}")
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for row in f:
+                if row.startswith("model name"):
+                    return row.split(":", 1)[1].strip()
+    except OSError:
+        pass  # not Linux: fall back to what the platform module knows
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _check_finite(value: Any, where: str) -> None:
+    """Raise if any float inside ``value`` (nested dicts/lists) is NaN or infinite."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"benchmark figure {where} must be finite, got {value!r}")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite(v, f"{where}.{k}")
+    elif isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            _check_finite(v, f"{where}[{i}]")
+
+
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The ``python -m benchmark`` parser, one subcommand per registered benchmark.
+
+    Only the benchmark named in ``argv`` is imported (for its own options), so one
+    benchmark's heavy or broken imports never get in the way of another.
+    """
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    parser = argparse.ArgumentParser(prog="python -m benchmark", description=__doc__)
+    commands = parser.add_subparsers(dest="benchmark", required=True, metavar="NAME")
+    for name, (module_name, help_text) in BENCHMARKS.items():
+        sub = commands.add_parser(name, help=help_text, description=help_text)
+        sub.add_argument(
+            "--json", action="store_true", help="end the output with one JSON line of figures"
+        )
+        sub.add_argument(
+            "--quick", action="store_true", help="a shrunken run for smoke tests (seconds)"
+        )
+        sub.add_argument(
+            "--results",
+            type=Path,
+            metavar="PATH",
+            help=f"rewrite the '## {name}' section of this markdown file with the figures",
+        )
+        if name == chosen:
+            module = importlib.import_module(module_name)
+            add_arguments = getattr(module, "add_arguments", None)
+            if add_arguments is not None:
+                add_arguments(sub)
+            sub.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` (default: the command line) and run the chosen benchmark; returns
+    its exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
+    reporter = Reporter(json_mode=args.json)
+    return int(args._module.main(args, reporter))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
