@@ -18,7 +18,10 @@ The pour, for an offset x (Δh of Eq. 3.7) of the tended cone c_i:
 - offsets are visited in increasing order. Where opening an edge would at once bring
   in cells below the cone (a ridge with lower ground behind it), the volume cannot be
   held at a single offset: the near side is filled exactly to the ridge and the rest
-  is poured again from the ridge cell, with its own cone.
+  is poured again from the ridge cell, with its own cone. Edges that open at exactly the
+  same offset are taken in the order they were found (depth-first, neighbours −x, +x,
+  −y, +y), so on a mirror-symmetric surface two ridges reached at once are not treated
+  alike: the first one found takes the re-pour.
 """
 
 from __future__ import annotations
