@@ -34,6 +34,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "benchmark.render",
         "rasterizer, raycaster and pyrender per output set and resolution; memory growth",
     ),
+    "camera": (
+        "benchmark.camera",
+        "ms per stereo pair: rendering, image formation and lens effects",
+    ),
 }
 
 #: Header of a results file created from scratch.

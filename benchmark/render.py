@@ -13,6 +13,7 @@ frames of a moving scene in one process.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -64,10 +65,9 @@ def _timed(fn: Any, frames: int) -> float:
 
 def _camera(scenario: Any, world: Any, size: tuple[int, int]) -> Any:
     from sensors.camera import PinholeCamera
-    from sensors.mounts import mount_pose
 
-    spec = scenario.camera(None)
-    return PinholeCamera.from_hfov(size[0], size[1], spec.hfov_deg, mount_pose(spec.mount, world))
+    spec = dataclasses.replace(scenario.camera(None), width_px=size[0], height_px=size[1])
+    return PinholeCamera.from_spec(spec, world)
 
 
 def _peer(scene: Any, camera: Any, world: Any, frames: int, reporter: Reporter) -> dict:

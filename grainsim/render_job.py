@@ -11,7 +11,6 @@ import numpy as np
 from scenes import Scenario, ScenarioError
 from scenes.world import CameraSpec, WorldState
 from sensors.camera import PinholeCamera
-from sensors.mounts import mount_pose
 
 
 @dataclass(frozen=True)
@@ -35,9 +34,7 @@ def make_request(scenario: Scenario, camera_name: str | None, t_s: float) -> Ren
 
 def camera_in_world(spec: CameraSpec, world: WorldState) -> PinholeCamera:
     """The pinhole camera of ``spec`` at its mount's pose in ``world``."""
-    return PinholeCamera.from_hfov(
-        spec.width_px, spec.height_px, spec.hfov_deg, mount_pose(spec.mount, world)
-    )
+    return PinholeCamera.from_spec(spec, world)
 
 
 def render_still(request: RenderRequest) -> tuple[PinholeCamera, dict[str, np.ndarray]]:

@@ -29,6 +29,10 @@ class ExposureSpec:
     roi: Literal["cart", "full"] = "full"
     min_exposure_s: float = field(default=2e-5, metadata=bounds(1e-6, 1.0, unit="s"))
     max_exposure_s: float = field(default=0.03, metadata=bounds(1e-6, 1.0, unit="s"))
+    # Tone curve from the sensor's linear digital numbers to the 8-bit image: "srgb" is the
+    # IEC 61966-2-1 encoding most cameras deliver in their 8-bit RGB modes; "linear" keeps
+    # the raw values (scaled to 8 bits), as a machine-vision camera in raw mode does.
+    tone: Literal["srgb", "linear"] = "srgb"
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,13 @@ class NoiseSpec:
     full_well_e: float = field(default=15000.0, metadata=bounds(10.0, 1e7, unit="e-"))
     read_noise_e: float = field(default=3.16, metadata=bounds(0.0, 1000.0, unit="e-"))
     dark_current_e_s: float = field(default=50.0, metadata=bounds(0.0, 1e6, unit="e-/s"))
-    bit_depth: int = field(default=8, metadata=bounds(1, 16, unit="bit"))
+    # ADC depth (chosen: 12 bits, typical of CMOS sensors; the 8-bit image is made from it
+    # by the tone curve, so shadows keep their levels). emva1288's default is 8.
+    bit_depth: int = field(default=12, metadata=bounds(1, 16, unit="bit"))
+    # How shot noise is drawn (a speed/accuracy knob, chosen): "poisson" draws it exactly
+    # (EMVA 1288); "fast" uses its Gaussian approximation, which has the same mean and
+    # variance and differs only in skew (1/sqrt(electrons)); image formation runs ~3x faster.
+    shot_noise: Literal["poisson", "fast"] = "poisson"
 
 
 @dataclass(frozen=True)

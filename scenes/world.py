@@ -74,8 +74,9 @@ class MountSpec:
 
     ``auger``: on the unloading auger tube, ``along_tube`` from the pivot (0) to the boot
     (1), ``radial_deg`` around the tube (0 = underneath), looking along the tube's downward
-    normal (image up toward the boot), then trimmed by ``pitch_deg`` (positive tilts the
-    view toward the boot) and ``yaw_deg`` (toward image right). ``combine``, ``cart``, ``world``:
+    normal ("underneath" is the combine's down; image up toward the boot), then trimmed
+    by ``pitch_deg`` (positive tilts the view toward the boot), ``yaw_deg`` (toward image
+    right) and ``roll_deg`` (about the optical axis). ``combine``, ``cart``, ``world``:
     at ``xyz_m`` in that frame with yaw/pitch/roll ``yaw_deg``, ``pitch_deg``, ``roll_deg``
     of the optical axis from that frame's +x (pitch positive looks down).
     """

@@ -1,5 +1,49 @@
 """Cameras, stereo rig, LiDAR, image formation and lens effects."""
 
 from sensors.camera import PinholeCamera
+from sensors.exposure import exposure_time, metered_luminance, srgb_oetf, tone_lut, tone_map
+from sensors.imaging import ImageResult, form_image
+from sensors.lens_dust import LensDust
+from sensors.mounts import AUGER_TUBE_RADIUS_M, auger_axis, local_pose, mount_pose
+from sensors.noise import (
+    digitize,
+    expected_electrons,
+    gain_dn_per_e,
+    sample_electrons,
+    sensor_dn,
+)
+from sensors.rain import Raindrops
+from sensors.stereo import (
+    IPM_BASELINE_M,
+    IPM_HFOV_DEG,
+    StereoCamera,
+    disparity_from_depth,
+    parse_kitti_calib,
+)
 
-__all__ = ["PinholeCamera"]
+__all__ = [
+    "AUGER_TUBE_RADIUS_M",
+    "IPM_BASELINE_M",
+    "IPM_HFOV_DEG",
+    "ImageResult",
+    "LensDust",
+    "PinholeCamera",
+    "Raindrops",
+    "StereoCamera",
+    "auger_axis",
+    "digitize",
+    "disparity_from_depth",
+    "expected_electrons",
+    "exposure_time",
+    "form_image",
+    "gain_dn_per_e",
+    "local_pose",
+    "metered_luminance",
+    "mount_pose",
+    "parse_kitti_calib",
+    "sample_electrons",
+    "sensor_dn",
+    "srgb_oetf",
+    "tone_lut",
+    "tone_map",
+]

@@ -1,0 +1,266 @@
+"""Dust stuck to the lens (seed section 3.3.2, after Gu, Ramamoorthi, Belhumeur and Nayar,
+"Removing image artifacts due to dirty camera lenses and thin occluders", SIGGRAPH Asia
+2009).
+
+The dust sits on the lens plane, out of focus. The light reaching one pixel crosses that
+plane through the aperture's projection, a disk of radius a; the share of it the dust
+blocks is the dust's opacity averaged over that disk. So the attenuation map is the
+particle opacity mask convolved with the normalised aperture disk,
+A = clip(α ∗ k, 0, 1), and the image is I = I₀ · (1 − A) + scatter · A · E_sun — the
+second term is the sunlight the dust scatters into the camera (the reference's b ∗ k with
+b proportional to the dust's opacity, an assumption: the exact form is unverified).
+
+The three regimes of section 3.3.2 follow for a particle of radius R:
+
+- R ≫ a (large): A = α over a disk of radius R − a (full occlusion when α = 1), fading to
+  0 over a soft edge 2a wide;
+- R ≈ a (medium): no full occlusion; A peaks at the centre at α (R/a)² over a small top of
+  radius a − R and fades over 2R;
+- R ≪ a (small): a plateau of α (R/a)² over a disk of radius a − R with a short edge.
+
+Lens plane to image: the lens's ``lens_diameter_mm`` spans the image diagonal, so one
+millimetre on the lens is hypot(H, W) / lens_diameter_mm pixels (chosen: the image is the
+lens's inscribed rectangle). Particles are placed uniformly over that lens disk.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import fftconvolve
+
+from scenes.imaging import LensDustSpec
+from sensors.exposure import check_radiance
+
+#: Largest single-particle opacity kept when transmissions multiply, so log(1 − α) stays
+#: finite; a fully opaque particle then transmits 1e-7 (chosen, below float32 resolution).
+_MAX_OPACITY = 1.0 - 1e-7
+
+#: Attenuation below this is set to exactly 0: FFT round-off (~1e-16) otherwise touches
+#: every pixel (chosen, far below one 16-bit step).
+_ATTENUATION_FLOOR = 1e-7
+
+#: Particles are rasterised in batches of at most this many pixel samples (memory bound).
+_BATCH_SAMPLES = 4_000_000
+
+
+def px_per_mm(shape: tuple[int, int], lens_diameter_mm: float) -> float:
+    """Image pixels per millimetre on the lens plane: the lens diameter spans the diagonal."""
+    height, width = shape
+    return math.hypot(height, width) / float(lens_diameter_mm)
+
+
+def disk_kernel(radius_px: float) -> np.ndarray:
+    """(2n + 1, 2n + 1) float64 anti-aliased disk of radius ``radius_px``, summing to 1.
+
+    Coverage per pixel is the linear ramp clip(r + 0.5 − d, 0, 1) (d: distance of the
+    pixel centre); a radius under half a pixel gives the single-pixel identity kernel.
+    """
+    if not (math.isfinite(radius_px) and radius_px >= 0.0):
+        raise ValueError(f"radius_px must be finite and >= 0, got {radius_px!r}")
+    n = math.ceil(radius_px + 0.5)
+    y, x = np.mgrid[-n : n + 1, -n : n + 1]
+    k = np.clip(radius_px + 0.5 - np.hypot(x, y), 0.0, 1.0)
+    return k / k.sum()
+
+
+def _rasterise_log_transmission(
+    canvas_shape: tuple[int, int],
+    centers_xy: np.ndarray,
+    radii: np.ndarray,
+    opacity: np.ndarray,
+) -> np.ndarray:
+    """Sum over particles of log(1 − α · coverage) on a canvas, (h, w) float64.
+
+    Particles of radius ≥ 1 px get ramp coverage clip(R + 0.5 − d, 0, 1) (area
+    π (R² + 1/12)); smaller ones splat their area π R² bilinearly onto four pixels.
+    """
+    h, w = canvas_shape
+    total = np.zeros(h * w, dtype=np.float64)
+
+    def accumulate(iy: np.ndarray, ix: np.ndarray, alpha_cov: np.ndarray) -> None:
+        keep = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w) & (alpha_cov > 0.0)
+        val = np.log1p(-np.minimum(alpha_cov[keep], _MAX_OPACITY))
+        total[:] += np.bincount(iy[keep] * w + ix[keep], weights=val, minlength=h * w)
+
+    small = radii < 1.0
+    if small.any():
+        cx, cy = centers_xy[small, 0], centers_xy[small, 1]
+        area_alpha = opacity[small] * math.pi * radii[small] ** 2
+        x0, y0 = np.floor(cx).astype(np.int64), np.floor(cy).astype(np.int64)
+        fx, fy = cx - x0, cy - y0
+        for dy, dx, wgt in (
+            (0, 0, (1 - fx) * (1 - fy)),
+            (0, 1, fx * (1 - fy)),
+            (1, 0, (1 - fx) * fy),
+            (1, 1, fx * fy),
+        ):
+            accumulate(y0 + dy, x0 + dx, area_alpha * wgt)
+    big = ~small
+    half = np.ceil(radii[big] + 0.5).astype(np.int64)
+    cxy, rad, alp = centers_xy[big], radii[big], opacity[big]
+    for n in np.unique(half):
+        group = np.flatnonzero(half == n)
+        side = 2 * int(n) + 1
+        offs = np.arange(-n, n + 1)
+        per_batch = max(1, _BATCH_SAMPLES // (side * side))
+        for start in range(0, group.size, per_batch):
+            sel = group[start : start + per_batch]
+            px0 = np.rint(cxy[sel, 0]).astype(np.int64)
+            py0 = np.rint(cxy[sel, 1]).astype(np.int64)
+            ix = px0[:, None, None] + offs[None, None, :]
+            iy = py0[:, None, None] + offs[None, :, None]
+            d = np.hypot(ix - cxy[sel, 0, None, None], iy - cxy[sel, 1, None, None])
+            cov = np.clip(rad[sel, None, None] + 0.5 - d, 0.0, 1.0)
+            ix_b, iy_b = np.broadcast_arrays(ix, iy)
+            accumulate(iy_b.ravel(), ix_b.ravel(), (alp[sel, None, None] * cov).ravel())
+    return total.reshape(h, w)
+
+
+@dataclass(frozen=True, eq=False)
+class LensDust:
+    """Dust particles on one camera's lens, in image pixel coordinates.
+
+    Attributes
+    ----------
+    shape:
+        (H, W) of the image, px.
+    centers_px:
+        (N, 2) float64 particle centres (x right, y down), px; pixel centres at integers.
+        Particles may lie outside the image: their blur can still reach it.
+    radii_px:
+        (N,) float64 particle radii projected to the image, px.
+    opacity:
+        (N,) float64 particle opacity in [0, 1].
+    aperture_radius_px:
+        Radius a of the aperture's projection on the lens plane, px.
+    scatter:
+        Share of the direct sunlight on the lens that opaque dust scatters into the image.
+    """
+
+    shape: tuple[int, int]
+    centers_px: np.ndarray
+    radii_px: np.ndarray
+    opacity: np.ndarray
+    aperture_radius_px: float
+    scatter: float = 0.0
+
+    def __post_init__(self) -> None:
+        shape = tuple(int(s) for s in self.shape)
+        if len(shape) != 2 or min(shape) < 1:
+            raise ValueError(f"shape must be (H, W) with H, W >= 1, got {self.shape!r}")
+        centers = np.asarray(self.centers_px, dtype=np.float64).reshape(-1, 2)
+        n = centers.shape[0]
+        radii = np.asarray(self.radii_px, dtype=np.float64).reshape(-1)
+        opacity = np.broadcast_to(np.asarray(self.opacity, dtype=np.float64), (n,)).copy()
+        if radii.shape != (n,):
+            raise ValueError(f"radii_px must have shape ({n},), got {radii.shape}")
+        if not np.all(np.isfinite(centers)):
+            raise ValueError("centers_px must be finite")
+        if not np.all(np.isfinite(radii) & (radii >= 0.0)):
+            raise ValueError("radii_px must be finite and >= 0")
+        if not np.all((opacity >= 0.0) & (opacity <= 1.0)):
+            raise ValueError("opacity must lie in [0, 1]")
+        a = float(self.aperture_radius_px)
+        if not (math.isfinite(a) and a >= 0.0):
+            raise ValueError(f"aperture_radius_px must be finite and >= 0, got {a!r}")
+        if not (math.isfinite(self.scatter) and self.scatter >= 0.0):
+            raise ValueError(f"scatter must be finite and >= 0, got {self.scatter!r}")
+        for arr in (centers, radii, opacity):
+            arr.setflags(write=False)
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "centers_px", centers)
+        object.__setattr__(self, "radii_px", radii)
+        object.__setattr__(self, "opacity", opacity)
+        object.__setattr__(self, "aperture_radius_px", a)
+
+    @classmethod
+    def sample(
+        cls, spec: LensDustSpec, shape: tuple[int, int], rng: np.random.Generator
+    ) -> LensDust:
+        """``spec.count`` particles placed uniformly over the lens disk (diameter: the image
+        diagonal), diameters log-normal with median ``spec.size_mm`` and log-spread
+        ``spec.size_spread``, all of opacity ``spec.opacity``."""
+        height, width = (int(s) for s in shape)
+        scale = px_per_mm((height, width), spec.lens_diameter_mm)
+        n = int(spec.count)
+        lens_radius = 0.5 * math.hypot(height, width)
+        r = lens_radius * np.sqrt(rng.random(n))
+        phi = rng.random(n) * (2.0 * math.pi)
+        centers = np.column_stack(
+            (0.5 * (width - 1) + r * np.cos(phi), 0.5 * (height - 1) + r * np.sin(phi))
+        )
+        diam_mm = spec.size_mm * np.exp(spec.size_spread * rng.standard_normal(n))
+        return cls(
+            shape=(height, width),
+            centers_px=centers,
+            radii_px=0.5 * diam_mm * scale,
+            opacity=np.full(n, spec.opacity),
+            aperture_radius_px=0.5 * spec.aperture_mm * scale,
+            scatter=spec.scatter,
+        )
+
+    @functools.cached_property
+    def _attenuation(self) -> np.ndarray:
+        height, width = self.shape
+        kernel = disk_kernel(self.aperture_radius_px)
+        pad = kernel.shape[0] // 2
+        canvas = (height + 2 * pad, width + 2 * pad)
+        centers = self.centers_px + pad
+        # Only particles whose disk touches the canvas can reach the image.
+        reach = self.radii_px + 1.0
+        near = (
+            (centers[:, 0] > -reach)
+            & (centers[:, 0] < canvas[1] - 1 + reach)
+            & (centers[:, 1] > -reach)
+            & (centers[:, 1] < canvas[0] - 1 + reach)
+            & (self.opacity > 0.0)
+        )
+        if not near.any():
+            out = np.zeros(self.shape, dtype=np.float32)
+        else:
+            log_t = _rasterise_log_transmission(
+                canvas, centers[near], self.radii_px[near], self.opacity[near]
+            )
+            mask = -np.expm1(log_t)  # 1 − Π(1 − α_i cov_i): overlapping dust compounds
+            att = fftconvolve(mask, kernel, mode="valid")
+            att[att < _ATTENUATION_FLOOR] = 0.0
+            out = np.clip(att, 0.0, 1.0).astype(np.float32)
+        out.setflags(write=False)
+        return out
+
+    def attenuation(self) -> np.ndarray:
+        """(H, W) float32 attenuation A in [0, 1]: the share of each pixel's light the dust
+        blocks (computed once, then cached; read-only)."""
+        return self._attenuation
+
+    def apply(
+        self, radiance: np.ndarray, sun_radiance_in_view: float | np.ndarray = 0.0
+    ) -> np.ndarray:
+        """The image through the dusty lens: I₀ · (1 − A) + scatter · A · E_sun.
+
+        ``radiance``: (H, W, 3) float linear radiance, renderer units. ``sun_radiance_in_view``:
+        the direct sunlight falling on the lens, renderer units (1.0 for a sun of 1.0 shining
+        on the lens; 0 when the lens is shaded or the sun is behind the camera), scalar or
+        (3,) RGB. Returns (H, W, 3) float32; without sun it only darkens.
+        """
+        arr = check_radiance(radiance)
+        if arr.shape != (*self.shape, 3):
+            raise ValueError(f"radiance must have shape {(*self.shape, 3)}, got {arr.shape}")
+        sun = np.asarray(sun_radiance_in_view, dtype=np.float32)
+        if sun.shape not in ((), (3,)) or not np.all(np.isfinite(sun) & (sun >= 0.0)):
+            raise ValueError(
+                "sun_radiance_in_view must be a finite scalar or (3,) RGB >= 0, "
+                f"got {sun_radiance_in_view!r}"
+            )
+        att = self.attenuation()[..., None]
+        with np.errstate(invalid="ignore"):
+            out = arr * (1.0 - att)
+        if not math.isfinite(float(arr.max(initial=0.0))):
+            out[np.isnan(out)] = 0.0  # infinite light behind fully opaque dust: blocked
+        if self.scatter > 0.0 and np.any(sun > 0.0):
+            out += att * (np.float32(self.scatter) * sun)
+        return out
