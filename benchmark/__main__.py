@@ -34,6 +34,11 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "benchmark.render",
         "rasterizer, raycaster and pyrender per output set and resolution; memory growth",
     ),
+    "lidar": (
+        "benchmark.lidar",
+        "one OS0-64 revolution by depth images (8-bit/float, nearest/bilinear, two "
+        "resolutions) and by raycast: points/s and range error against raycast",
+    ),
     "camera": (
         "benchmark.camera",
         "ms per stereo pair: rendering, image formation and lens effects",

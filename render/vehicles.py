@@ -283,7 +283,7 @@ def grid_faces(nx: int, ny: int) -> np.ndarray:
 
 
 def cart_wheel_centres(cart: CartSpec) -> np.ndarray:
-    """(2, 3) float64 cart-frame centres of the two outboard wheels, m (single axle under
+    """(2, 3) float64 cart-frame centres of the two outboard wheels, m (one axle line at
     the centre, tyres touching the ground at z = −floor_height_m)."""
     wall = max(cart.wall_thickness_m, MIN_WALL_M)
     y = 0.5 * cart.width_m + wall + RIM_LIP_OUT_M + CART_WHEEL_GAP_M + 0.5 * cart.wheel_width_m
@@ -305,7 +305,13 @@ def cart_parts(cart: CartSpec) -> list[LocalPart]:
         )
     )
     wall = max(cart.wall_thickness_m, MIN_WALL_M)
-    frame = [rod(centres[0], centres[1], 0.08)]
+    # Stub axles from each wheel to the body's outer wall (a through-axle would show
+    # inside the cart where the wheel centre is above the floor).
+    side = 0.5 * cart.width_m + wall
+    frame = [
+        rod(centres[0], np.array([0.0, -side, centres[0][2]]), 0.08),
+        rod(np.array([0.0, side, centres[1][2]]), centres[1], 0.08),
+    ]
     if cart.hitch_length_m > 0.0:
         front = 0.5 * cart.length_m + wall
         p0 = np.array([front - 0.3, 0.0, -CART_BODY_BELOW_FLOOR_M + 0.1])

@@ -1,9 +1,11 @@
 """Cameras, stereo rig, LiDAR, image formation and lens effects."""
 
 from sensors.camera import PinholeCamera
+from sensors.depth_codec import DepthImageOptions, decode_depth, encode_depth
 from sensors.exposure import exposure_time, metered_luminance, srgb_oetf, tone_lut, tone_map
 from sensors.imaging import ImageResult, form_image
 from sensors.lens_dust import LensDust
+from sensors.lidar import LIDAR_PRESETS, Lidar, LidarSpec, PointCloud, lidar_preset
 from sensors.mounts import AUGER_TUBE_RADIUS_M, auger_axis, local_pose, mount_pose
 from sensors.noise import (
     digitize,
@@ -25,18 +27,26 @@ __all__ = [
     "AUGER_TUBE_RADIUS_M",
     "IPM_BASELINE_M",
     "IPM_HFOV_DEG",
+    "LIDAR_PRESETS",
+    "DepthImageOptions",
     "ImageResult",
     "LensDust",
+    "Lidar",
+    "LidarSpec",
     "PinholeCamera",
+    "PointCloud",
     "Raindrops",
     "StereoCamera",
     "auger_axis",
+    "decode_depth",
     "digitize",
     "disparity_from_depth",
+    "encode_depth",
     "expected_electrons",
     "exposure_time",
     "form_image",
     "gain_dn_per_e",
+    "lidar_preset",
     "local_pose",
     "metered_luminance",
     "mount_pose",

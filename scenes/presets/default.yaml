@@ -42,4 +42,4 @@ cameras:
 lidars:
   - name: benchmark            # the grain fill benchmark LiDAR (seed 3.1.4): on the cart,
     preset: ouster_os0_64      # 1.12 m above the rim, 65 deg view, on the unloading side
-    mount: {kind: cart, xyz_m: [0.0, -2.0, 2.97], yaw_deg: 90.0, pitch_deg: 65.0}
+    mount: {kind: cart, xyz_m: [0.0, -1.75, 2.97], yaw_deg: 90.0, pitch_deg: 65.0}  # above the near wall's inner face (chosen)
