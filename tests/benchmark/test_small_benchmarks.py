@@ -21,7 +21,8 @@ def quick_json(name: str) -> dict:
 
 def test_lidar_benchmark_quick() -> None:
     figures = quick_json("lidar")
-    assert math.isfinite(figures["points_per_s_best"]) and figures["points_per_s_best"] > 0
+    assert math.isfinite(figures["points_per_s_best"])
+    assert figures["points_per_s_best"] > 0
     names = {m["name"] for m in figures["methods"]}
     assert any(n.startswith("raycast") for n in names)
     for method in figures["methods"]:
