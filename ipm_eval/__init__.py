@@ -9,6 +9,15 @@ from ipm_eval.ipm_output import (
     impact_cell_of,
     quantise_heights,
 )
+from ipm_eval.lidar_benchmark import (
+    GroundCalibration,
+    HeightmapExtraction,
+    benchmark_heightmap,
+    calibrate_ground,
+    extract_heightmap,
+    interior_grid,
+    rotation_onto_z,
+)
 from ipm_eval.metrics import (
     BadNResult,
     D1Result,
@@ -26,15 +35,22 @@ __all__ = [
     "IPM_STATUSES",
     "BadNResult",
     "D1Result",
+    "GroundCalibration",
     "HeightmapErrors",
+    "HeightmapExtraction",
     "IPMOutput",
     "IPMStatus",
     "NeighbourhoodMAE",
     "bad_n",
+    "benchmark_heightmap",
+    "calibrate_ground",
     "d1_all",
+    "extract_heightmap",
     "height_error_map",
     "heightmap_errors",
     "impact_cell_of",
+    "interior_grid",
     "neighbourhood_mae",
     "quantise_heights",
+    "rotation_onto_z",
 ]
