@@ -1,5 +1,5 @@
-"""Perception under test and how it is scored: the IPM message, metrics, the LiDAR
-benchmark pipeline."""
+"""Perception under test and how it is scored: the IPM message, metrics, the stereo-SGBM
+reference IPM, the LiDAR benchmark pipeline."""
 
 from ipm_eval.ipm_output import (
     HEIGHT_STEP_M,
@@ -29,6 +29,7 @@ from ipm_eval.metrics import (
     heightmap_errors,
     neighbourhood_mae,
 )
+from ipm_eval.stereo_ipm import SGBMConfig, StereoIPM, StereoIPMResult
 
 __all__ = [
     "HEIGHT_STEP_M",
@@ -41,6 +42,9 @@ __all__ = [
     "IPMOutput",
     "IPMStatus",
     "NeighbourhoodMAE",
+    "SGBMConfig",
+    "StereoIPM",
+    "StereoIPMResult",
     "bad_n",
     "benchmark_heightmap",
     "calibrate_ground",

@@ -1,0 +1,447 @@
+"""The reference IPM: rectified stereo pair → OpenCV StereoSGBM → cart-frame heightmap.
+
+Pipeline of :meth:`StereoIPM.process` (DESIGN.md, "Evaluation"):
+
+1. **Image checks.** The left image's grey levels over the cart's opening (the pixels whose
+   ray crosses the rim rectangle, from the vehicle state) must not be too dark (mean below
+   :attr:`StereoIPM.dark_mean_grey`) nor saturated (the :attr:`StereoIPM.saturated_percentile`
+   percentile at or above :attr:`StereoIPM.saturated_grey`); no opening in view means the
+   cart is out of view. Each gives status ``not_ready`` and an empty grid.
+2. **Disparity.** ``cv2.StereoSGBM`` on the grey pair with :class:`SGBMConfig`. The
+   left-right consistency check is OpenCV's own ``disp12MaxDiff``: SGBM derives the
+   right-image disparity from the same aggregated cost volume (the minimum over the left
+   pixels mapping to each right pixel) and invalidates a left pixel whose right match
+   disagrees by more than ``disp12_max_diff`` px — the same test as matching the flipped
+   pair, at no second matching pass. Disparities on untextured pixels (grey-level standard
+   deviation under ``min_texture_grey`` in a :data:`TEXTURE_WINDOW_PX` square: painted
+   walls and floor) are dropped: SGBM fills them with what its smoothness term propagates.
+3. **Points.** Z = f·B/d, X = (u − cx)·Z/f, Y = (v − cy)·Z/f in the left camera frame
+   (OpenCV axes), then into the cart frame with ``T_cart_world @ T_world_left``.
+4. **Crop** to the cart's interior prism: |x| ≤ L/2 − ``margin_m``, |y| ≤ W/2 − ``margin_m``,
+   floor − :data:`CROP_BELOW_FLOOR_M` ≤ z ≤ rim + :data:`CROP_ABOVE_RIM_M`, and only points
+   whose pixel's ray crosses the rim rectangle (a point "seen through" a wall was matched
+   on the wall's outside: it would read below the grain behind the near wall). The margin
+   (default :data:`WALL_MARGIN_M`) keeps the walls' inner faces, whose points scatter along
+   the viewing rays by the disparity noise, out of the edge cells. Walls, rim, auger, grain
+   stream and dust are kept out by this geometry and by the cell statistic only — never by
+   renderer labels.
+5. **Cell statistic** on the 32 × 18 IPM grid: the median of a cell's points no higher than
+   ``upper_band_m`` above the cell's ``low_percentile`` percentile (see
+   :data:`LOW_PERCENTILE`), when at least ``min_points_per_cell`` points fall in the cell.
+   The falling stream and dust stand above the pile: they can make up most of a cell's
+   points without lifting its low percentile, and the band drops them; the median of what
+   is left is unbiased for the symmetric disparity noise on the surface itself (a plain low
+   percentile would read low by about one noise σ).
+6. The grid is a cart-frame :class:`Heightmap`; :meth:`IPMOutput.from_heightmap` makes it
+   rim-relative and quantises it to 5 cm.
+
+Status ``not_ready`` also when the share of the opening's pixels with a valid disparity
+is below ``min_valid_share`` (textureless, all-invalid disparity) or no cell is seen. The
+call never raises on such images, and heights are finite exactly where the mask is True.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from ipm_eval.ipm_output import IPMOutput, IPMStatus
+from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
+from scenes.specs import CartSpec
+from sensors.stereo import StereoCamera
+
+# -- constants (one place, STYLE.md 10) -----------------------------------------------------
+
+#: OpenCV's SGBM modes by name.
+SGBM_MODES = {
+    "SGBM": cv2.STEREO_SGBM_MODE_SGBM,
+    "SGBM_3WAY": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    "HH4": cv2.STEREO_SGBM_MODE_HH4,
+    "HH": cv2.STEREO_SGBM_MODE_HH,
+}
+
+#: Crop below the lowest floor point, m (the brief: floor − 0.1).
+CROP_BELOW_FLOOR_M = 0.1
+#: Crop above the rim, m (the brief: rim + 1.5; heaped loads stay inside).
+CROP_ABOVE_RIM_M = 1.5
+#: Inset of the crop from the interior walls, m. Chosen: the wall's inner face scatters
+#: along the viewing ray by ΔZ ≈ Z²/(f·B)·Δd; at the far wall (Z ≈ 5 m, f ≈ 298 px,
+#: B = 0.2 m) a 0.25 px disparity error moves it ≈ 10 cm, mostly toward the camera, so 10 cm
+#: keeps most wall points out while losing only a half of a 0.19 m wide edge cell.
+#: Measured MAE with margin 0 / 0.10 m: half full 0.92 / 0.42 cm, unload 60 s 5.40 / 3.41 cm.
+WALL_MARGIN_M = 0.10
+#: Low percentile of a cell's z that anchors the surface. Chosen 10: robust to a stream,
+#: dust or wall share of up to 90 % of a cell's points (cells along the far wall can hold
+#: 60–80 % points of its rim edge, z ≈ rim, pulled inside the margin by edge fattening).
+#: Measured MAE, half full / unload 60 s / 120 s / 200 s: 10th percentile 0.42 / 3.41 /
+#: 3.27 / 1.48 cm; 25th 0.42 / 3.47 / 3.27 / 1.49 cm; plain median of all points 1.04 /
+#: 4.22 / 3.93 / 1.51 cm.
+LOW_PERCENTILE = 10.0
+#: Points more than this above the anchor are dropped before the median, m. Chosen: wider
+#: than the surface's own spread in a cell (disparity noise of ±0.25 px at 5 m range is
+#: ±10 cm in depth, ≈ ±5 cm in height at the camera's ~30° depression; a 23° repose slope
+#: rises 10 cm across a 27 cm cell), narrower than the stream's height over the pile.
+UPPER_BAND_M = 0.30
+#: Least points a cell needs to be seen (chosen: a 27 × 19 cm cell at 5 m holds ~100 px).
+MIN_POINTS_PER_CELL = 20
+#: Least share of the cart opening's pixels with a valid disparity for status active.
+#: Measured on the default unload (textured grain, painted floor and walls that the texture
+#: filter drops): 0.27 at 60 s (a pile on the bare floor), 0.37 at 120 s, 0.60 half full;
+#: a flat grey pair 0, a pair shifted 400 px (beyond the search range) 0.036. Chosen 0.2.
+MIN_VALID_SHARE = 0.2
+#: Texture filter: a disparity counts only where the grey level's standard deviation over a
+#: ``TEXTURE_WINDOW_PX`` square is at least ``MIN_TEXTURE_GREY``. Measured on the default
+#: scenario's formed IPM images (7 × 7 px): painted walls and the bare floor 1.0 (sensor
+#: noise only), grain 12 (median) and 8 (5th percentile); SGBM's matches on the former are
+#: guesses propagated by the smoothness term. Chosen 3.0, between the two.
+TEXTURE_WINDOW_PX = 7
+MIN_TEXTURE_GREY = 3.0
+#: Mean grey level (0–255) of the opening at or below which the image is too dark.
+DARK_MEAN_GREY = 12.0
+#: Percentile of the opening's grey levels tested for saturation, and its limit.
+SATURATED_PERCENTILE = 50.0
+SATURATED_GREY = 250.0
+
+
+@dataclass(frozen=True)
+class SGBMConfig:
+    """Parameters of ``cv2.StereoSGBM`` (REFERENCE.md, Stereo).
+
+    mode: ``"SGBM"``, ``"SGBM_3WAY"`` (4 fixed stripes, ≤ 4 threads, deterministic),
+    ``"HH4"`` or ``"HH"``. num_disparities: multiple of 16, px. block_size: odd, px.
+    P1, P2: smoothness penalties; 0 derives them as 8·cn·bs² and 32·cn·bs² (cn = 1, grey).
+    uniqueness_ratio: %. speckle_window_size: px (0 = off). speckle_range: largest
+    disparity step inside one speckle, px. disp12_max_diff: left-right check, px (< 0 = off).
+    pre_filter_cap: clip of the x-derivative pre-filter.
+
+    Defaults measured on one frame: the default scenario's IPM pair (1280 × 720) over the
+    half-full cart (level 0.9 m, tests/ipm_eval/test_stereo_ipm.py), 2 cores, OpenCV 5.1,
+    final cell statistic. SGBM ms (best of 4) / MAE over seen cells / coverage:
+
+    ==========  ====  ==================================  =========================
+    mode        nd    bs = 3 / 5 / 7 / 9: MAE cm           ms (bs = 3); coverage
+    ==========  ====  ==================================  =========================
+    SGBM_3WAY   32    0.44 / 0.44 / 0.50 / 0.48            46 ms; 0.85
+    SGBM_3WAY   64    0.42 / 0.45 / 0.50 / 0.49            62 ms; 0.84
+    SGBM_3WAY   128   0.43 / 0.47 / 0.51 / 0.53            93 ms; 0.79
+    SGBM        64    0.36 / 0.45 / 0.39 / 0.40            165 ms; 0.85
+    HH4         64    0.50 / 0.82 / 0.71 / 0.76            214 ms; 0.85
+    ==========  ====  ==================================  =========================
+
+    Without the texture filter 3WAY/64/3 reads 0.80 cm; without the left-right check
+    (``disp12_max_diff=-1``) 0.42 cm (the filter and the cell statistic already remove
+    what it would). Chosen SGBM_3WAY: 2.7 × faster than SGBM for 0.06 cm more MAE (far
+    below the 5 cm output step), and its 4 fixed stripes make it deterministic whatever the
+    thread count; block 3 (best MAE), 64 disparities: 32 px
+    would cover only Z ≥ f·B/32 ≈ 1.9 m, closer than grain heaped at the rim gets to the
+    camera (≈ 1.4 m, 43 px); 64 covers Z ≥ 0.93 m and loses fewer left columns than 128.
+    """
+
+    mode: str = "SGBM_3WAY"
+    num_disparities: int = 64
+    block_size: int = 3
+    min_disparity: int = 0
+    P1: int = 0
+    P2: int = 0
+    uniqueness_ratio: int = 10
+    speckle_window_size: int = 100
+    speckle_range: int = 2
+    disp12_max_diff: int = 1
+    pre_filter_cap: int = 63
+
+    def __post_init__(self) -> None:
+        if self.mode not in SGBM_MODES:
+            raise ValueError(f"mode must be one of {sorted(SGBM_MODES)}, got {self.mode!r}")
+        if self.num_disparities <= 0 or self.num_disparities % 16:
+            raise ValueError(
+                f"num_disparities must be a positive multiple of 16, got {self.num_disparities}"
+            )
+        if self.block_size < 1 or self.block_size % 2 == 0:
+            raise ValueError(f"block_size must be odd and >= 1, got {self.block_size}")
+        if self.P1 < 0 or self.P2 < 0 or (self.P1 and self.P2 and self.P2 <= self.P1):
+            raise ValueError(f"P1, P2 must be >= 0 with P2 > P1, got {self.P1}, {self.P2}")
+
+    @property
+    def p1(self) -> int:
+        """P1 used: as given, or 8·cn·bs² (cn = 1)."""
+        return self.P1 or 8 * self.block_size**2
+
+    @property
+    def p2(self) -> int:
+        """P2 used: as given, or 32·cn·bs² (cn = 1)."""
+        return self.P2 or 32 * self.block_size**2
+
+    def matcher(self) -> cv2.StereoSGBM:
+        """A configured ``cv2.StereoSGBM``."""
+        return cv2.StereoSGBM.create(
+            minDisparity=self.min_disparity,
+            numDisparities=self.num_disparities,
+            blockSize=self.block_size,
+            P1=self.p1,
+            P2=self.p2,
+            disp12MaxDiff=self.disp12_max_diff,
+            preFilterCap=self.pre_filter_cap,
+            uniquenessRatio=self.uniqueness_ratio,
+            speckleWindowSize=self.speckle_window_size,
+            speckleRange=self.speckle_range,
+            mode=SGBM_MODES[self.mode],
+        )
+
+
+def _grey(image: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        raise ValueError(f"{name} must be uint8, got dtype {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_RGB2GRAY)
+    if a.ndim == 2:
+        return np.ascontiguousarray(a)
+    raise ValueError(f"{name} must have shape (H, W, 3) or (H, W), got {a.shape}")
+
+
+def _check_pose(T: np.ndarray, name: str) -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"{name} must be a finite (4, 4) pose, got shape {T.shape}")
+    return T
+
+
+def disparity_px(left_grey: np.ndarray, right_grey: np.ndarray, config: SGBMConfig) -> np.ndarray:
+    """SGBM disparity of the left image.
+
+    left_grey, right_grey: (H, W) uint8 rectified images. Returns (H, W) float32 px, NaN
+    where invalid (SGBM's (minDisparity − 1)·16, the leftmost columns, d ≤ 0).
+    """
+    raw = config.matcher().compute(left_grey, right_grey)
+    d = raw.astype(np.float32) / np.float32(16.0)
+    invalid = (raw < (config.min_disparity) * 16) | (d <= 0.0)
+    invalid[:, : config.min_disparity + config.num_disparities] = True
+    d[invalid] = np.nan
+    return d
+
+
+def textured(
+    grey: np.ndarray, min_std_grey: float, window_px: int = TEXTURE_WINDOW_PX
+) -> np.ndarray:
+    """(H, W) bool: the standard deviation of ``grey`` ((H, W) uint8) over a ``window_px``
+    square around each pixel is at least ``min_std_grey`` grey levels."""
+    g = grey.astype(np.float32)
+    k = (window_px, window_px)
+    mean = cv2.blur(g, k)
+    var = cv2.blur(g * g, k) - mean * mean
+    return var >= np.float32(min_std_grey) ** 2
+
+
+@dataclass(frozen=True)
+class StereoIPM:
+    """The reference IPM extractor (module docstring). All thresholds are documented at
+    the module constants they default to."""
+
+    config: SGBMConfig = SGBMConfig()
+    margin_m: float = WALL_MARGIN_M
+    low_percentile: float = LOW_PERCENTILE
+    upper_band_m: float = UPPER_BAND_M
+    min_points_per_cell: int = MIN_POINTS_PER_CELL
+    min_valid_share: float = MIN_VALID_SHARE
+    dark_mean_grey: float = DARK_MEAN_GREY
+    saturated_percentile: float = SATURATED_PERCENTILE
+    saturated_grey: float = SATURATED_GREY
+    min_texture_grey: float = MIN_TEXTURE_GREY
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.config, SGBMConfig):
+            raise TypeError(f"config must be an SGBMConfig, got {type(self.config).__name__}")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0.0):
+            raise ValueError(f"margin_m must be >= 0 m, got {self.margin_m!r}")
+        if not 0.0 <= self.low_percentile <= 100.0:
+            raise ValueError(f"low_percentile must be in [0, 100], got {self.low_percentile!r}")
+        if not (math.isfinite(self.upper_band_m) and self.upper_band_m > 0.0):
+            raise ValueError(f"upper_band_m must be > 0 m, got {self.upper_band_m!r}")
+        if self.min_points_per_cell < 1:
+            raise ValueError(f"min_points_per_cell must be >= 1, got {self.min_points_per_cell}")
+        if not 0.0 <= self.min_valid_share <= 1.0:
+            raise ValueError(f"min_valid_share must be in [0, 1], got {self.min_valid_share!r}")
+
+    # -- steps ---------------------------------------------------------------------------
+
+    @staticmethod
+    def opening_mask(stereo: StereoCamera, T_cart_left: np.ndarray, cart: CartSpec) -> np.ndarray:
+        """(H, W) bool: left pixels whose ray crosses the cart's rim rectangle (|x| ≤ L/2,
+        |y| ≤ W/2 at z = rim, cart frame) in front of the camera. T_cart_left: (4, 4)
+        float pose, m. Meant for a camera above the rim, as the IPM's on the auger is."""
+        cam = stereo.left
+        u = np.arange(cam.width, dtype=np.float64)
+        v = np.arange(cam.height, dtype=np.float64)
+        R, c = T_cart_left[:3, :3], T_cart_left[:3, 3]
+        # Ray direction in the cart frame: R @ ((u − cx)/f, (v − cy)/f, 1).
+        du = (u - cam.cx) / cam.fx
+        dv = (v - cam.cy) / cam.fy
+        dz = R[2, 0] * du[None, :] + R[2, 1] * dv[:, None] + R[2, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (cart.rim_z_m - c[2]) / dz
+            x = c[0] + t * (R[0, 0] * du[None, :] + R[0, 1] * dv[:, None] + R[0, 2])
+            y = c[1] + t * (R[1, 0] * du[None, :] + R[1, 1] * dv[:, None] + R[1, 2])
+            inside = (t > 0.0) & (np.abs(x) <= 0.5 * cart.length_m)
+            inside &= np.abs(y) <= 0.5 * cart.width_m
+        return inside & np.isfinite(t)
+
+    def points_cart(
+        self, disp_px: np.ndarray, stereo: StereoCamera, T_cart_left: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Cart-frame points of the finite disparities: (n, 3) float64, m, and the (n, 2)
+        int64 (v, u) pixel each came from."""
+        v, u = np.nonzero(np.isfinite(disp_px))
+        d = disp_px[v, u].astype(np.float64)
+        cam = stereo.left
+        z = stereo.focal_px * stereo.baseline_m / d
+        pts = np.stack([(u - cam.cx) * z / cam.fx, (v - cam.cy) * z / cam.fy, z], axis=1)
+        return pts @ T_cart_left[:3, :3].T + T_cart_left[:3, 3], np.stack([v, u], axis=1)
+
+    def crop(
+        self, points_cart: np.ndarray, through_opening: np.ndarray, cart: CartSpec
+    ) -> np.ndarray:
+        """The points inside the interior prism that the camera can see (module docstring,
+        step 4): (m, 3) float64, m. through_opening: (n,) bool, the point's ray crosses the
+        rim rectangle (the others were matched on a wall's outside or seen through it)."""
+        p = points_cart
+        floor = cart.floor_z(p[:, 0], p[:, 1])
+        keep = np.asarray(through_opening, dtype=bool).copy()
+        keep &= np.abs(p[:, 0]) <= 0.5 * cart.length_m - self.margin_m
+        keep &= np.abs(p[:, 1]) <= 0.5 * cart.width_m - self.margin_m
+        keep &= p[:, 2] >= floor - CROP_BELOW_FLOOR_M
+        keep &= p[:, 2] <= cart.rim_z_m + CROP_ABOVE_RIM_M
+        return p[keep]
+
+    def cell_heights(self, points_cart: np.ndarray, cart: CartSpec) -> Heightmap:
+        """The IPM-grid cart-frame heightmap of cropped points (step 5): (32, 18) z, m."""
+        grid = Heightmap.covering(cart.length_m, cart.width_m, IPM_GRID_SHAPE)
+        nx, ny = IPM_GRID_SHAPE
+        z_out = np.full(IPM_GRID_SHAPE, np.nan)
+        if len(points_cart):
+            i = np.floor((points_cart[:, 0] + 0.5 * cart.length_m) / grid.cell_xy_m[0])
+            j = np.floor((points_cart[:, 1] + 0.5 * cart.width_m) / grid.cell_xy_m[1])
+            i = np.clip(i.astype(np.int64), 0, nx - 1)
+            j = np.clip(j.astype(np.int64), 0, ny - 1)
+            cell = i * ny + j
+            z = points_cart[:, 2]
+            order = np.lexsort((z, cell))
+            cell_s, z_s = cell[order], z[order]
+            counts = np.bincount(cell_s, minlength=nx * ny)
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            seen = counts >= self.min_points_per_cell
+            q = self.low_percentile / 100.0
+            anchor = np.full(nx * ny, np.nan)
+            idx = starts[seen] + np.floor(q * (counts[seen] - 1)).astype(np.int64)
+            anchor[seen] = z_s[idx]
+            below = z_s <= anchor[cell_s] + self.upper_band_m  # NaN anchor → False
+            k = np.bincount(cell_s, weights=below, minlength=nx * ny).astype(np.int64)
+            ok = seen & (k > 0)
+            lo = starts[ok] + (k[ok] - 1) // 2
+            hi = starts[ok] + k[ok] // 2
+            flat = np.full(nx * ny, np.nan)
+            flat[ok] = 0.5 * (z_s[lo] + z_s[hi])
+            z_out = flat.reshape(IPM_GRID_SHAPE)
+        return Heightmap(
+            grid.origin_xy_m, grid.cell_xy_m, z_out.astype(np.float32), np.isfinite(z_out)
+        )
+
+    # -- the message ---------------------------------------------------------------------
+
+    def process(
+        self,
+        left_u8: np.ndarray,
+        right_u8: np.ndarray,
+        stereo: StereoCamera,
+        T_world_cart: np.ndarray,
+        cart: CartSpec,
+        timestamp_s: float,
+        pose_error: np.ndarray | None = None,
+    ) -> IPMOutput:
+        """The IPM message of one rectified pair (:meth:`analyse` without diagnostics).
+
+        left_u8, right_u8: (H, W, 3) RGB or (H, W) grey uint8 images of ``stereo.left`` /
+        ``stereo.right`` (``stereo.width`` × ``stereo.height``). T_world_cart: (4, 4) float
+        cart pose from the vehicle state, m. pose_error: optional (4, 4) rigid error applied
+        as ``T_world_cart @ pose_error`` (the pose the IPM believes). timestamp_s: s.
+
+        Returns heights (32, 18) relative to the rim, NaN where unseen; status ``active``
+        or ``not_ready`` (module docstring).
+        """
+        return self.analyse(
+            left_u8, right_u8, stereo, T_world_cart, cart, timestamp_s, pose_error
+        ).output
+
+    def analyse(
+        self,
+        left_u8: np.ndarray,
+        right_u8: np.ndarray,
+        stereo: StereoCamera,
+        T_world_cart: np.ndarray,
+        cart: CartSpec,
+        timestamp_s: float,
+        pose_error: np.ndarray | None = None,
+    ) -> StereoIPMResult:
+        """As :meth:`process`, with the disparity and the reason for the status."""
+        left = _grey(left_u8, "left_u8")
+        right = _grey(right_u8, "right_u8")
+        shape = (stereo.height, stereo.width)
+        if left.shape != shape or right.shape != shape:
+            raise ValueError(
+                f"left_u8 and right_u8 must be {shape[0]} × {shape[1]} px (the stereo rig), "
+                f"got {left.shape} and {right.shape}"
+            )
+        T_world_cart = _check_pose(T_world_cart, "T_world_cart")
+        if pose_error is not None:
+            T_world_cart = T_world_cart @ _check_pose(pose_error, "pose_error")
+        T_cart_left = np.linalg.inv(T_world_cart) @ stereo.left.T_world_cam
+        empty = IPMOutput(np.full(IPM_GRID_SHAPE, np.nan), None, "not_ready", timestamp_s)
+
+        opening = self.opening_mask(stereo, T_cart_left, cart)
+        n_open = int(opening.sum())
+        if n_open == 0:
+            return StereoIPMResult(empty, "out_of_view", 0.0, 0, None)
+        grey = left[opening].astype(np.float64)
+        if grey.mean() <= self.dark_mean_grey:
+            return StereoIPMResult(empty, "dark", 0.0, 0, None)
+        if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
+            return StereoIPMResult(empty, "saturated", 0.0, 0, None)
+
+        disp = disparity_px(left, right, self.config)
+        disp[~textured(left, self.min_texture_grey)] = np.nan
+        share = float(np.count_nonzero(np.isfinite(disp) & opening)) / n_open
+        points, pix = self.points_cart(disp, stereo, T_cart_left)
+        points = self.crop(points, opening[pix[:, 0], pix[:, 1]], cart)
+        hm = self.cell_heights(points, cart)
+        reason: Reason = "ok"
+        if share < self.min_valid_share:
+            reason = "few_valid_disparities"
+        elif not hm.valid.any():
+            reason = "no_cell_seen"
+        status: IPMStatus = "active" if reason == "ok" else "not_ready"
+        out = IPMOutput.from_heightmap(hm, cart, status, timestamp_s, min_coverage=1.0)
+        return StereoIPMResult(out, reason, share, len(points), disp)
+
+
+#: Why a frame got its status.
+Reason = Literal["ok", "out_of_view", "dark", "saturated", "few_valid_disparities", "no_cell_seen"]
+
+
+@dataclass(frozen=True, eq=False)
+class StereoIPMResult:
+    """One frame of :meth:`StereoIPM.analyse`.
+
+    output: the IPM message. reason: ``"ok"`` (status active) or why it is ``not_ready``.
+    valid_share: share of the cart opening's pixels with a valid disparity (0 when SGBM did
+    not run). n_points: cropped cart-frame points. disparity_px: (H, W) float32 left
+    disparity, px, NaN = invalid; None when SGBM did not run.
+    """
+
+    output: IPMOutput
+    reason: Reason
+    valid_share: float
+    n_points: int
+    disparity_px: np.ndarray | None

@@ -1,0 +1,284 @@
+"""The reference stereo IPM against the true heightmap on the renderer, and at the extremes.
+
+The renderer cases are the default scenario's IPM stereo camera (on the auger, 1280 × 720,
+130° HFOV, 0.20 m baseline, day lighting), images formed with the camera's imaging chain
+(shot and read noise): the Parker 1348 filled level to 0.9 m (auger off), and the default
+unload at 120 s (a pile on the bare floor under the pouring stream).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ipm_eval.ipm_output import IPMOutput
+from ipm_eval.metrics import heightmap_errors
+from ipm_eval.stereo_ipm import SGBMConfig, StereoIPM, StereoIPMResult, disparity_px
+from scenes.heightmap import IPM_GRID_SHAPE
+
+#: The issue's targets: MAE over seen cells, m, and coverage of the cart's cells.
+MAE_TARGET_M = 0.05
+COVERAGE_TARGET = 0.60
+
+
+# -- without the renderer -------------------------------------------------------------------
+
+
+def test_sgbm_recovers_a_known_shift_of_a_random_texture() -> None:
+    """A random texture and its copy shifted by 21 px: the disparity is 21 px wherever it
+    is valid (to SGBM's 1/16 px), and nothing is valid in the leftmost 64 columns."""
+    rng = np.random.default_rng(0)
+    texture = rng.integers(0, 256, (120, 400), dtype=np.uint8)
+    left = texture[:, :-21]  # left pixel u sees what right pixel u − 21 sees
+    right = texture[:, 21:]
+    config = SGBMConfig()
+    d = disparity_px(np.ascontiguousarray(left), np.ascontiguousarray(right), config)
+    assert np.isnan(d[:, : config.num_disparities]).all()
+    valid = np.isfinite(d)
+    assert valid[:, config.num_disparities + 5 : -5].mean() > 0.95
+    err = np.abs(d[valid] - 21.0)
+    assert np.median(err) <= 1.0 / 16.0  # SGBM's output step
+    assert np.mean(err <= 0.25) > 0.99  # its parabola sub-pixel fit on an integer shift
+
+
+def test_cell_statistic_ignores_a_stream_above_the_surface() -> None:
+    """A flat surface at 1.00 m with ±3 cm noise under a stream that makes up 70 % of the
+    points of the cells it falls through (1.1–3.0 m): every cell reads the surface within
+    half an output step (the band keeps the stream's lowest 0.2 m: +0.7 cm expected)."""
+    from scenes.specs import CartSpec
+
+    cart = CartSpec()
+    rng = np.random.default_rng(1)
+    n = 200000
+    surface = np.column_stack(
+        [
+            rng.uniform(-0.5 * cart.length_m, 0.5 * cart.length_m, n),
+            rng.uniform(-0.5 * cart.width_m, 0.5 * cart.width_m, n),
+            1.0 + rng.uniform(-0.03, 0.03, n),
+        ]
+    )
+    # Stream: a 0.5 m wide column at x ∈ [0, 0.5], y ∈ [0, 0.5]; 70 % of those cells' points.
+    in_column = (surface[:, 0] >= 0) & (surface[:, 0] < 0.5) & (surface[:, 1] >= 0)
+    in_column &= surface[:, 1] < 0.5
+    m = int(in_column.sum() * 7 / 3)
+    stream = np.column_stack(
+        [rng.uniform(0.0, 0.5, m), rng.uniform(0.0, 0.5, m), rng.uniform(1.1, 3.0, m)]
+    )
+    hm = StereoIPM().cell_heights(np.concatenate([surface, stream]), cart)
+    assert hm.valid.all()
+    assert np.nanmax(np.abs(hm.z - 1.0)) < 0.5 * 0.05
+    quiet = np.ones(hm.shape, dtype=bool)
+    quiet[15:19, 9:12] = False  # the cells the stream falls through, and their neighbours
+    assert np.nanmax(np.abs(hm.z[quiet] - 1.0)) < 0.01
+
+
+# -- on the renderer -------------------------------------------------------------------------
+
+
+def _frame(scenario, t_s: float):
+    """(world, stereo rig, left image, right image) of ``scenario`` at ``t_s``."""
+    from render import Rasterizer, build_scene
+    from sensors.imaging import form_image
+    from sensors.stereo import StereoCamera
+
+    world = scenario.world_at(t_s)
+    spec = scenario.camera("ipm")
+    assert (spec.width_px, spec.height_px, spec.baseline_m) == (1280, 720, 0.20)
+    assert scenario.lighting.kind == "day"
+    rig = StereoCamera.from_spec(spec, world)
+    scene = build_scene(world, [rig.left, rig.right])
+    raster = Rasterizer()
+    rng = np.random.default_rng(0)
+    images = [
+        form_image(raster.render(world, cam, ("rgb",), scene=scene)["rgb"], spec.imaging, rng)
+        for cam in (rig.left, rig.right)
+    ]
+    return world, rig, images[0].image, images[1].image
+
+
+@pytest.fixture(scope="module")
+def half_full(tmp_path_factory: pytest.TempPathFactory):
+    """The half-full cart (level 0.9 m), auger off."""
+    import scenes
+
+    path = Path(tmp_path_factory.mktemp("stereo_ipm")) / "scenario.yaml"
+    path.write_text(
+        "extends: default\nduration_s: 10.0\nunload: {start_s: 100.0}\n"
+        "initial_fill: {kind: level, level_m: 0.9}\n"
+    )
+    return _frame(scenes.load_scenario(path), 0.0)
+
+
+@pytest.fixture(scope="module")
+def unloading():
+    """The default unload at 120 s: the stream pours onto a pile on the bare floor."""
+    import scenes
+
+    frame = _frame(scenes.load_scenario("default"), 120.0)
+    assert frame[0].flow_m3s > 0.0
+    return frame
+
+
+def _truth(world) -> np.ndarray:
+    """The true heightmap as the IPM would send it: (32, 18) m, rim-relative, 5 cm steps."""
+    return IPMOutput.from_heightmap(world.grain, world.cart, "active", 0.0).heights_m
+
+
+def _process(ipm: StereoIPM, world, rig, left, right, T_world_cart=None) -> IPMOutput:
+    T = world.T_world_cart if T_world_cart is None else T_world_cart
+    return ipm.process(left, right, rig, T, world.cart, 1.5)
+
+
+def _analyse(ipm: StereoIPM, world, rig, left, right, T_world_cart=None) -> StereoIPMResult:
+    T = world.T_world_cart if T_world_cart is None else T_world_cart
+    return ipm.analyse(left, right, rig, T, world.cart, 1.5)
+
+
+def _assert_no_stray_nan(out: IPMOutput) -> None:
+    assert out.heights_m.shape == IPM_GRID_SHAPE
+    assert np.array_equal(out.mask, np.isfinite(out.heights_m))
+    assert not np.any(np.isinf(out.heights_m))
+
+
+def test_half_full_cart_meets_the_mae_and_coverage_targets(half_full) -> None:
+    world, rig, left, right = half_full
+    out = _process(StereoIPM(), world, rig, left, right)
+    assert out.status == "active"
+    assert out.timestamp_s == 1.5
+    _assert_no_stray_nan(out)
+    err = heightmap_errors(out.heights_m, _truth(world))
+    assert err.n_truth_cells == 32 * 18
+    assert err.mae_m <= MAE_TARGET_M, f"MAE {err.mae_m * 100:.2f} cm"
+    assert err.coverage >= COVERAGE_TARGET, f"coverage {err.coverage:.3f}"
+    # Strong form of the same: the surface is flat at 0.9 m, the median cell exact.
+    assert np.median(np.abs(out.heights_m[out.mask] - (0.9 - world.cart.rim_z_m))) < 1e-6
+    assert err.share_over_15cm <= 0.05
+
+
+def test_unloading_frame_meets_the_mae_target(unloading) -> None:
+    """With the stream pouring: MAE within the target over the seen cells; the grain stream
+    (above the pile) does not lift them. Coverage here is what a texture-based matcher can
+    give — the bare painted floor behind the pile has no texture and the back of the cart
+    is outside the image — measured 0.557 (not the half-full case's 60 % target)."""
+    world, rig, left, right = unloading
+    res = _analyse(StereoIPM(), world, rig, left, right)
+    assert res.reason == "ok"
+    _assert_no_stray_nan(res.output)
+    err = heightmap_errors(res.output.heights_m, _truth(world))
+    assert err.mae_m <= MAE_TARGET_M, f"MAE {err.mae_m * 100:.2f} cm"
+    assert err.coverage >= 0.5, f"coverage {err.coverage:.3f}"
+    assert err.share_over_15cm <= 0.05
+
+
+def test_hidden_strip_behind_the_near_wall_is_unseen_not_guessed(half_full) -> None:
+    """The camera looks over the near wall (y = −W/2): the grain right behind it is hidden,
+    and a point matched on the wall's outside must not be read as grain below the
+    surface — those cells stay NaN instead of reading low."""
+    world, rig, left, right = half_full
+    out = _process(StereoIPM(), world, rig, left, right)
+    truth = _truth(world)
+    seen_near = out.mask[:, :2]
+    assert np.all(out.heights_m[:, :2][seen_near] >= truth[:, :2][seen_near] - 0.1)
+
+
+def test_extraction_is_deterministic(half_full) -> None:
+    world, rig, left, right = half_full
+    a = _process(StereoIPM(), world, rig, left, right)
+    b = _process(StereoIPM(), world, rig, left, right)
+    assert np.array_equal(a.heights_m, b.heights_m, equal_nan=True), "run 2 differs from run 1"
+
+
+def test_all_black_images_are_not_ready(half_full) -> None:
+    world, rig, left, _ = half_full
+    black = np.zeros_like(left)
+    res = _analyse(StereoIPM(), world, rig, black, black)
+    out = res.output
+    assert res.reason == "dark"
+    assert out.status == "not_ready"
+    _assert_no_stray_nan(out)
+    assert not out.mask.any()
+
+
+def test_saturated_images_are_not_ready(half_full) -> None:
+    world, rig, left, _ = half_full
+    white = np.full_like(left, 255)
+    res = _analyse(StereoIPM(), world, rig, white, white)
+    out = res.output
+    assert res.reason == "saturated"
+    assert out.status == "not_ready"
+    _assert_no_stray_nan(out)
+
+
+def test_textureless_pair_is_not_ready(half_full) -> None:
+    world, rig, left, _ = half_full
+    grey = np.full_like(left, 128)
+    res = _analyse(StereoIPM(), world, rig, grey, grey)
+    out = res.output
+    assert res.reason == "few_valid_disparities"
+    assert res.valid_share == 0.0
+    assert out.status == "not_ready"
+    _assert_no_stray_nan(out)
+    assert not out.mask.any()
+
+
+def test_all_invalid_disparity_is_not_ready(half_full) -> None:
+    """The right image is the left one shifted 400 px (far beyond numDisparities = 64):
+    no pixel can match within the search range."""
+    world, rig, left, _ = half_full
+    shifted = np.zeros_like(left)
+    shifted[:, :-400] = left[:, 400:]
+    ipm = StereoIPM()
+    res = _analyse(ipm, world, rig, left, shifted)
+    out = res.output
+    assert res.reason == "few_valid_disparities"
+    assert res.valid_share < 0.25 * ipm.min_valid_share  # measured 0.036: stray matches
+    assert out.status == "not_ready"
+    _assert_no_stray_nan(out)
+    # And a pair where SGBM gives nothing at all: a zero-contrast right image.
+    d = disparity_px(left[..., 1].copy(), np.zeros_like(left[..., 1]), ipm.config)
+    assert np.isnan(d[:, : ipm.config.num_disparities]).all()
+
+
+def test_cart_out_of_view_is_not_ready(half_full) -> None:
+    world, rig, left, right = half_full
+    T = world.T_world_cart.copy()
+    T[0, 3] += 100.0
+    res = _analyse(StereoIPM(), world, rig, left, right, T_world_cart=T)
+    out = res.output
+    assert res.reason == "out_of_view"
+    assert out.status == "not_ready"
+    _assert_no_stray_nan(out)
+    assert not out.mask.any()
+
+
+def test_pose_error_shifts_the_heights(half_full) -> None:
+    """A 20 cm vertical error in the believed cart pose reads the surface 20 cm low."""
+    world, rig, left, right = half_full
+    ipm = StereoIPM()
+    base = _process(ipm, world, rig, left, right)
+    err = np.eye(4)
+    err[2, 3] = 0.2
+    out = ipm.process(left, right, rig, world.T_world_cart, world.cart, 1.5, pose_error=err)
+    both = base.mask & out.mask
+    assert both.sum() > 0.5 * base.mask.sum()
+    assert np.median(out.heights_m[both] - base.heights_m[both]) == pytest.approx(-0.2, abs=1e-6)
+
+
+def test_arguments_are_checked(half_full) -> None:
+    world, rig, left, right = half_full
+    with pytest.raises(ValueError, match="num_disparities"):
+        SGBMConfig(num_disparities=40)
+    with pytest.raises(ValueError, match="block_size"):
+        SGBMConfig(block_size=4)
+    with pytest.raises(ValueError, match="mode"):
+        SGBMConfig(mode="BM")
+    with pytest.raises(ValueError, match="min_points_per_cell"):
+        StereoIPM(min_points_per_cell=0)
+    with pytest.raises(ValueError, match="left_u8"):
+        StereoIPM().process(left.astype(np.float32), right, rig, world.T_world_cart, world.cart, 0)
+    with pytest.raises(ValueError, match="left_u8 and right_u8"):
+        StereoIPM().process(left[:10], right, rig, world.T_world_cart, world.cart, 0)
+    with pytest.raises(ValueError, match="T_world_cart"):
+        StereoIPM().process(left, right, rig, np.eye(3), world.cart, 0)
