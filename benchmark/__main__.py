@@ -39,6 +39,11 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "one OS0-64 revolution by depth images (8-bit/float, nearest/bilinear, two "
         "resolutions) and by raycast: points/s and range error against raycast",
     ),
+    "ipm": (
+        "benchmark.ipm",
+        "stereo IPM extractor: ms, MAE and coverage over resolutions, SGBM modes, "
+        "numDisparities and block sizes; Pareto front and overhead vs raw SGBM",
+    ),
     "camera": (
         "benchmark.camera",
         "ms per stereo pair: rendering, image formation and lens effects",
