@@ -119,6 +119,12 @@ class Reporter:
             **versions,
         }
 
+    def provenance(self, name: str, quick: bool) -> str:
+        """The first line of a results section: the command that made it and the machine."""
+        machine = ", ".join(f"{k} {v}" for k, v in self.machine().items())
+        command = f"python -m benchmark {name}" + (" --quick" if quick else "")
+        return f"`{command}` — {machine}"
+
     def write_section(self, path: Path, name: str, body: str) -> None:
         """Replace the ``## name`` section of the markdown file ``path`` by ``body`` (the
         text under the heading), leaving every other section as it was; append the section

@@ -122,16 +122,12 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     )
     reporter.line(table)
     if args.results is not None:
-        machine = reporter.machine()
-        header = ", ".join(f"{k} {v}" for k, v in machine.items())
-        command = "python -m benchmark camera" + (" --quick" if args.quick else "")
+        header = reporter.provenance("camera", bool(args.quick))
         note = (
             f"Stereo pair of the IPM rig (130°, 0.20 m) on the default scene at t = "
             f"{SCENE_TIME_S:g} s; dust+rain: {DUST_COUNT} small dust particles and "
             f"{RAIN_COUNT} raindrops on the lens."
         )
-        reporter.write_section(
-            args.results, "camera", f"`{command}` — {header}\n\n{note}\n\n{table}"
-        )
+        reporter.write_section(args.results, "camera", f"{header}\n\n{note}\n\n{table}")
     reporter.figures(figures)
     return 0

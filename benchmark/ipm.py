@@ -395,9 +395,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     reporter.line()
     reporter.line(summary)
     if args.results is not None:
-        machine = reporter.machine()
-        header = ", ".join(f"{k} {v}" for k, v in machine.items())
-        command = "python -m benchmark ipm" + (" --quick" if quick else "")
+        header = reporter.provenance("ipm", bool(quick))
         note = (
             f"Frames: {', '.join(figures['frames'])} (default scenario's IPM stereo rig, "
             f"130°, 0.20 m, images formed with seed 0); OpenCV {figures['opencv']}, "
@@ -408,9 +406,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             f"mean over the frames. Pareto over (ms, MAE) among coverage >= {MIN_COVERAGE:g}."
             f" Plot: `{plot_path.name}`."
         )
-        body = (
-            f"`{command}` — {header}\n\n{note}\n\n{table}\n\nPareto front:\n\n{front}\n\n{summary}"
-        )
+        body = f"{header}\n\n{note}\n\n{table}\n\nPareto front:\n\n{front}\n\n{summary}"
         reporter.write_section(args.results, "ipm", body)
     reporter.figures(figures)
     return 0

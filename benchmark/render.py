@@ -191,11 +191,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     reporter.line(table)
     reporter.line(summary)
     if args.results is not None:
-        machine = reporter.machine()
-        header = ", ".join(f"{k} {v}" for k, v in machine.items())
-        command = "python -m benchmark render" + (" --quick" if args.quick else "")
-        reporter.write_section(
-            args.results, "render", f"`{command}` — {header}\n\n{table}\n\n{summary}"
-        )
+        header = reporter.provenance("render", bool(args.quick))
+        reporter.write_section(args.results, "render", f"{header}\n\n{table}\n\n{summary}")
     reporter.figures(figures)
     return 0

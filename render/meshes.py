@@ -181,7 +181,9 @@ class _Rigid:
 
 class _Auger:
     def __call__(self, world: WorldState) -> Arrays:
-        part = vehicles.auger_part(world.auger_pivot_world_m, world.boot_world_m)
+        part = vehicles.auger_part(
+            world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
+        )
         return part.vertices, part.normals
 
 
@@ -479,7 +481,9 @@ def _add_grain(world: WorldState, wanted: Any, add: Any) -> None:
 
 
 def _add_auger(world: WorldState, wanted: Any, add: Any) -> None:
-    auger = vehicles.auger_part(world.auger_pivot_world_m, world.boot_world_m)
+    auger = vehicles.auger_part(
+        world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
+    )
     if wanted(_box_of(auger.vertices, VIEW_MARGIN_M)):
         add("auger", auger.label, auger.material, auger.faces, _Auger())
 

@@ -26,10 +26,6 @@ from numpy.typing import ArrayLike
 from render.geometry import Label
 from scenes.specs import CartSpec, CombineSpec, MeshFileSpec, TractorSpec
 
-#: Radius of the unloading auger tube, m (chosen: a 14-inch tube). Must equal
-#: ``sensors.mounts.AUGER_TUBE_RADIUS_M`` so an auger-mounted camera sits on the tube's
-#: surface; ``render`` may not import ``sensors``, so the value is repeated here.
-AUGER_TUBE_RADIUS_M = 0.18
 #: Radius of the boot's downward spout, m (chosen: wider than the tube so it hides its end).
 SPOUT_RADIUS_M = 0.22
 #: The spout spans this far below / above the boot point (the stream's origin), m (chosen:
@@ -384,8 +380,10 @@ def combine_parts(combine: CombineSpec) -> list[LocalPart]:
     ]
 
 
-def auger_part(pivot_world_m: np.ndarray, boot_world_m: np.ndarray) -> LocalPart:
-    """The unloading auger in the world frame: a tube of :data:`AUGER_TUBE_RADIUS_M` whose
+def auger_part(
+    pivot_world_m: np.ndarray, boot_world_m: np.ndarray, tube_radius_m: float
+) -> LocalPart:
+    """The unloading auger in the world frame: a tube of ``tube_radius_m`` whose
     axis runs from the pivot to the boot point (3,) m, and the boot, a vertical spout
     around the boot point from :data:`SPOUT_BELOW_BOOT_M` below to
     :data:`SPOUT_ABOVE_BOOT_M` above it."""
@@ -393,9 +391,7 @@ def auger_part(pivot_world_m: np.ndarray, boot_world_m: np.ndarray) -> LocalPart
     boot = np.asarray(boot_world_m, dtype=np.float64)
     up = np.array([0.0, 0.0, 1.0])
     spout = rod(boot - SPOUT_BELOW_BOOT_M * up, boot + SPOUT_ABOVE_BOOT_M * up, SPOUT_RADIUS_M)
-    return _part(
-        "auger", Label.AUGER, "auger_paint", [rod(pivot, boot, AUGER_TUBE_RADIUS_M), spout]
-    )
+    return _part("auger", Label.AUGER, "auger_paint", [rod(pivot, boot, tube_radius_m), spout])
 
 
 # -- the tractor ----------------------------------------------------------------------------

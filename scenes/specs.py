@@ -110,6 +110,9 @@ class CombineSpec:
     width_m: float = field(default=3.5, metadata=bounds(1.0, 10.0, unit="m"))
     height_m: float = field(default=4.0, metadata=bounds(1.0, 10.0, unit="m"))
     header_width_m: float = field(default=9.1, metadata=bounds(1.0, 20.0, unit="m"))
+    # Chosen: a 14-inch unloading auger tube. The rendered tube and auger-mounted sensors
+    # both read it, so a camera on the tube sits on its surface.
+    auger_tube_radius_m: float = field(default=0.18, metadata=bounds(0.02, 1.0, unit="m"))
     mesh: MeshFileSpec = field(default_factory=MeshFileSpec)
 
     @property

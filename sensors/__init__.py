@@ -6,7 +6,7 @@ from sensors.exposure import exposure_time, metered_luminance, srgb_oetf, tone_l
 from sensors.imaging import ImageResult, form_image
 from sensors.lens_dust import LensDust
 from sensors.lidar import LIDAR_PRESETS, Lidar, LidarSpec, PointCloud, lidar_preset
-from sensors.mounts import AUGER_TUBE_RADIUS_M, auger_axis, local_pose, mount_pose
+from sensors.mounts import auger_axis, local_pose, mount_pose
 from sensors.noise import (
     digitize,
     expected_electrons,
@@ -24,7 +24,6 @@ from sensors.stereo import (
 )
 
 __all__ = [
-    "AUGER_TUBE_RADIUS_M",
     "IPM_BASELINE_M",
     "IPM_HFOV_DEG",
     "LIDAR_PRESETS",

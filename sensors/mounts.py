@@ -8,7 +8,7 @@ DESIGN.md).
 Mount kinds (:class:`scenes.world.MountSpec`):
 
 ``auger``
-    On the surface of the unloading auger tube (radius :data:`AUGER_TUBE_RADIUS_M`), at
+    On the surface of the unloading auger tube (radius ``CombineSpec.auger_tube_radius_m``), at
     ``along_tube`` ∈ [0, 1] of the way from the pivot to the boot, turned ``radial_deg``
     around the tube from underneath. "Underneath" is the tube normal closest to the
     combine's down (−z of ``T_world_combine``), so the camera follows the combine when it
@@ -35,10 +35,6 @@ from typing import Literal
 import numpy as np
 
 from scenes.world import MountSpec, WorldState
-
-#: Radius of the unloading auger tube, m (chosen: a 14-inch tube). ``render.vehicles``
-#: repeats it (render may not import sensors); a test holds the two equal.
-AUGER_TUBE_RADIUS_M = 0.18
 
 #: Optical frame in a body frame (x forward, y left, z up) looking along body +x:
 #: columns are the body coordinates of the camera's x (right), y (down) and z (forward).
@@ -115,7 +111,8 @@ def _auger_pose(mount: MountSpec, world: WorldState) -> np.ndarray:
     # Rotate the downward normal right-handedly about the tube axis by the radial angle.
     phi = math.radians(mount.radial_deg)
     radial = math.cos(phi) * down + math.sin(phi) * np.cross(axis, down)
-    position = pivot + mount.along_tube * (boot - pivot) + AUGER_TUBE_RADIUS_M * radial
+    radius = world.combine.auger_tube_radius_m
+    position = pivot + mount.along_tube * (boot - pivot) + radius * radial
     # Optical axis outward along the normal, image up (−y) along the tube toward the boot.
     z_cam = radial
     y_cam = -axis

@@ -30,7 +30,7 @@ from scenes.constants import GRAVITY_MPS2
 from scenes.specs import MeshFileSpec
 from scenes.world import MountSpec, WorldState
 from sensors.camera import PinholeCamera
-from sensors.mounts import AUGER_TUBE_RADIUS_M, mount_pose
+from sensors.mounts import mount_pose
 
 VEHICLE_PREFIXES = ("cart", "grain", "combine", "auger", "tractor")
 
@@ -217,7 +217,11 @@ def _vehicle_parts(world):
         vehicles.cart_parts(tarp)
         + vehicles.combine_parts(world.combine)
         + vehicles.tractor_parts(world.tractor)
-        + [vehicles.auger_part(world.auger_pivot_world_m, world.boot_world_m)]
+        + [
+            vehicles.auger_part(
+                world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
+            )
+        ]
     )
 
 
@@ -267,7 +271,6 @@ def test_cart_proportions_follow_the_spec(world):
 
 
 def test_auger_tube_runs_from_pivot_to_boot(world):
-    assert vehicles.AUGER_TUBE_RADIUS_M == AUGER_TUBE_RADIUS_M
     part = build_scene(world).part("auger")
     pivot, boot = world.auger_pivot_world_m, world.boot_world_m
     v = part.vertices.astype(np.float64)
@@ -277,7 +280,7 @@ def test_auger_tube_runs_from_pivot_to_boot(world):
     along = (v - pivot) @ axis
     radial = np.linalg.norm(v - pivot - along[:, None] * axis, axis=1)
     tube = along < np.linalg.norm(boot - pivot) - 1.0  # away from the spout
-    np.testing.assert_allclose(radial[tube].max(), AUGER_TUBE_RADIUS_M, atol=1e-5)
+    np.testing.assert_allclose(radial[tube].max(), world.combine.auger_tube_radius_m, atol=1e-5)
     # The spout hangs around the boot, below and above it.
     spout = np.linalg.norm(v[:, :2] - boot[:2], axis=1) <= vehicles.SPOUT_RADIUS_M + 1e-5
     assert v[spout, 2].min() == pytest.approx(boot[2] - vehicles.SPOUT_BELOW_BOOT_M, abs=1e-5)

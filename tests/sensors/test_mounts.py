@@ -11,11 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from render import vehicles
 from scenes import Timeline, load_scenario
 from scenes.world import MountSpec, WorldState
 from sensors.mounts import (
-    AUGER_TUBE_RADIUS_M,
     R_BODY_OPTICAL,
     auger_axis,
     body_optical_rotation,
@@ -52,10 +50,6 @@ def assert_rigid(T: np.ndarray) -> None:
 # -- on the auger tube -----------------------------------------------------------------------
 
 
-def test_tube_radius_matches_the_rendered_tube():
-    assert AUGER_TUBE_RADIUS_M == vehicles.AUGER_TUBE_RADIUS_M
-
-
 @pytest.mark.parametrize("along", [0.0, 0.25, 0.7, 1.0])
 @pytest.mark.parametrize("radial", [-180.0, -90.0, -30.0, 0.0, 45.0, 90.0, 180.0])
 def test_auger_mount_sits_on_the_tube_surface_looking_outward(world, along, radial):
@@ -64,11 +58,12 @@ def test_auger_mount_sits_on_the_tube_surface_looking_outward(world, along, radi
     assert_rigid(T)
     on_axis = pivot + along * (boot - pivot)
     offset = T[:3, 3] - on_axis
-    assert np.linalg.norm(offset) == pytest.approx(AUGER_TUBE_RADIUS_M, abs=ATOL)
+    radius = world.combine.auger_tube_radius_m
+    assert np.linalg.norm(offset) == pytest.approx(radius, abs=ATOL)
     assert offset @ axis == pytest.approx(0.0, abs=ATOL)
     # Zero trims: the optical axis is the outward radial direction, image up the tube axis
     # toward the boot.
-    np.testing.assert_allclose(T[:3, 2], offset / AUGER_TUBE_RADIUS_M, rtol=0.0, atol=ATOL)
+    np.testing.assert_allclose(T[:3, 2], offset / radius, rtol=0.0, atol=ATOL)
     np.testing.assert_allclose(-T[:3, 1], axis, rtol=0.0, atol=ATOL)
 
 
