@@ -21,7 +21,7 @@ test: system-deps $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	$(VENV)/bin/pip install --quiet -e '.[dev,synthesis,ray]'
 	touch $(STAMP)
 
 # Installs the missing system packages when run as root; otherwise names the command.

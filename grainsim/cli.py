@@ -3,20 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from grainsim import report
+from grainsim.errors import EXIT_BAD_INPUT, UsageError
 from scenes import ScenarioError, load_scenario
 from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 
-#: Exit status for bad input (a file or argument that does not validate).
-EXIT_BAD_INPUT = 2
-
-
-class UsageError(ValueError):
-    """A bad command-line argument; reported as one line, exit status 2."""
+#: Modules that add a command each: ``add_parser(subparsers)`` registers it and sets
+#: ``func`` (imported when the parser is built; heavy imports stay inside the commands).
+COMMAND_MODULES: tuple[str, ...] = ("grainsim.evaluate_job",)
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -99,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time", type=float, default=0.0, help="scenario time, s (default 0)")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=_cmd_render)
+    for module in COMMAND_MODULES:
+        importlib.import_module(module).add_parser(sub)
     return parser
 
 

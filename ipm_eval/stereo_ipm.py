@@ -42,16 +42,19 @@ call never raises on such images, and heights are finite exactly where the mask 
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import cv2
 import numpy as np
 
 from ipm_eval.ipm_output import IPMOutput, IPMStatus
+from ipm_eval.stereo_kernel import banded_cell_median, prism_points
 from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
 from scenes.specs import CartSpec
+from scenes.trajectory import stream_impact
 from sensors.stereo import StereoCamera
 
 # -- constants (one place, STYLE.md 10) -----------------------------------------------------
@@ -100,6 +103,9 @@ MIN_VALID_SHARE = 0.2
 #: guesses propagated by the smoothness term. Chosen 3.0, between the two.
 TEXTURE_WINDOW_PX = 7
 MIN_TEXTURE_GREY = 3.0
+#: Fixed-point bits of the opening polygon's vertices (cv2.fillConvexPoly ``shift``).
+POLYGON_SHIFT = 8
+POLYGON_SUBPIXELS = 1 << POLYGON_SHIFT
 #: Mean grey level (0–255) of the opening at or below which the image is too dark.
 DARK_MEAN_GREY = 12.0
 #: Percentile of the opening's grey levels tested for saturation, and its limit.
@@ -176,7 +182,11 @@ class SGBMConfig:
         return self.P2 or 32 * self.block_size**2
 
     def matcher(self) -> cv2.StereoSGBM:
-        """A configured ``cv2.StereoSGBM``."""
+        """A configured ``cv2.StereoSGBM`` (one per configuration, reused)."""
+        return _matcher(self)
+
+    def new_matcher(self) -> cv2.StereoSGBM:
+        """A new configured ``cv2.StereoSGBM``."""
         return cv2.StereoSGBM.create(
             minDisparity=self.min_disparity,
             numDisparities=self.num_disparities,
@@ -190,6 +200,11 @@ class SGBMConfig:
             speckleRange=self.speckle_range,
             mode=SGBM_MODES[self.mode],
         )
+
+
+@functools.lru_cache(maxsize=8)
+def _matcher(config: SGBMConfig) -> cv2.StereoSGBM:
+    return config.new_matcher()
 
 
 def _grey(image: np.ndarray, name: str) -> np.ndarray:
@@ -216,12 +231,23 @@ def disparity_px(left_grey: np.ndarray, right_grey: np.ndarray, config: SGBMConf
     left_grey, right_grey: (H, W) uint8 rectified images. Returns (H, W) float32 px, NaN
     where invalid (SGBM's (minDisparity − 1)·16, the leftmost columns, d ≤ 0).
     """
-    raw = config.matcher().compute(left_grey, right_grey)
+    return disparity_from_raw(config.matcher().compute(left_grey, right_grey), config)
+
+
+def disparity_from_raw(raw: np.ndarray, config: SGBMConfig) -> np.ndarray:
+    """(H, W) float32 px of SGBM's (H, W) int16 fixed-point output (1/16 px), NaN where
+    invalid (below minDisparity, d ≤ 0, or in the leftmost minDisparity + numDisparities
+    columns, which SGBM cannot match)."""
     d = raw.astype(np.float32) / np.float32(16.0)
     invalid = (raw < (config.min_disparity) * 16) | (d <= 0.0)
-    invalid[:, : config.min_disparity + config.num_disparities] = True
+    invalid[:, : blind_columns(config)] = True
     d[invalid] = np.nan
     return d
+
+
+def blind_columns(config: SGBMConfig) -> int:
+    """Leftmost columns without a disparity: minDisparity + numDisparities (≥ 0)."""
+    return max(0, config.min_disparity + config.num_disparities)
 
 
 def textured(
@@ -234,6 +260,24 @@ def textured(
     mean = cv2.blur(g, k)
     var = cv2.blur(g * g, k) - mean * mean
     return var >= np.float32(min_std_grey) ** 2
+
+
+def textured_within(
+    grey: np.ndarray, mask: np.ndarray, min_std_grey: float, window_px: int = TEXTURE_WINDOW_PX
+) -> np.ndarray:
+    """``mask & textured(grey, ...)``, computing the texture only over ``mask``'s bounding
+    box (grown by the window, so the result is the same as over the whole image)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    out = np.zeros(mask.shape, dtype=bool)
+    if len(rows) == 0:
+        return out
+    r = window_px
+    v0, v1 = max(0, rows[0] - r), min(mask.shape[0], rows[-1] + r + 1)
+    u0, u1 = max(0, cols[0] - r), min(mask.shape[1], cols[-1] + r + 1)
+    crop = (slice(v0, v1), slice(u0, u1))
+    out[crop] = mask[crop] & textured(np.ascontiguousarray(grey[crop]), min_std_grey, window_px)
+    return out
 
 
 @dataclass(frozen=True)
@@ -272,82 +316,84 @@ class StereoIPM:
     def opening_mask(stereo: StereoCamera, T_cart_left: np.ndarray, cart: CartSpec) -> np.ndarray:
         """(H, W) bool: left pixels whose ray crosses the cart's rim rectangle (|x| ≤ L/2,
         |y| ≤ W/2 at z = rim, cart frame) in front of the camera. T_cart_left: (4, 4)
-        float pose, m. Meant for a camera above the rim, as the IPM's on the auger is."""
-        cam = stereo.left
-        u = np.arange(cam.width, dtype=np.float64)
-        v = np.arange(cam.height, dtype=np.float64)
-        R, c = T_cart_left[:3, :3], T_cart_left[:3, 3]
-        # Ray direction in the cart frame: R @ ((u − cx)/f, (v − cy)/f, 1).
-        du = (u - cam.cx) / cam.fx
-        dv = (v - cam.cy) / cam.fy
-        dz = R[2, 0] * du[None, :] + R[2, 1] * dv[:, None] + R[2, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (cart.rim_z_m - c[2]) / dz
-            x = c[0] + t * (R[0, 0] * du[None, :] + R[0, 1] * dv[:, None] + R[0, 2])
-            y = c[1] + t * (R[1, 0] * du[None, :] + R[1, 1] * dv[:, None] + R[1, 2])
-            inside = (t > 0.0) & (np.abs(x) <= 0.5 * cart.length_m)
-            inside &= np.abs(y) <= 0.5 * cart.width_m
-        return inside & np.isfinite(t)
+        float pose, m. Meant for a camera above the rim, as the IPM's on the auger is.
 
-    def points_cart(
-        self, disp_px: np.ndarray, stereo: StereoCamera, T_cart_left: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Cart-frame points of the finite disparities: (n, 3) float64, m, and the (n, 2)
-        int64 (v, u) pixel each came from."""
-        v, u = np.nonzero(np.isfinite(disp_px))
-        d = disp_px[v, u].astype(np.float64)
+        With the camera above the rim plane and the rectangle's four corners in front of
+        it, the rays that cross the rectangle are exactly the pixels inside its projection,
+        a convex quadrilateral, which is filled directly (1/256 px vertex precision); in
+        any other pose every pixel's ray is intersected with the plane.
+        """
         cam = stereo.left
-        z = stereo.focal_px * stereo.baseline_m / d
-        pts = np.stack([(u - cam.cx) * z / cam.fx, (v - cam.cy) * z / cam.fy, z], axis=1)
-        return pts @ T_cart_left[:3, :3].T + T_cart_left[:3, 3], np.stack([v, u], axis=1)
+        c = T_cart_left[:3, 3]
+        hx, hy, rim = 0.5 * cart.length_m, 0.5 * cart.width_m, cart.rim_z_m
+        corners = np.array([[hx, hy, rim], [-hx, hy, rim], [-hx, -hy, rim], [hx, -hy, rim]])
+        T_left_cart = np.linalg.inv(T_cart_left)
+        corners_cam = corners @ T_left_cart[:3, :3].T + T_left_cart[:3, 3]
+        if c[2] > rim and np.all(corners_cam[:, 2] > 1e-6):
+            uv = corners_cam[:, :2] / corners_cam[:, 2:3]
+            uv = uv * np.array([cam.fx, cam.fy]) + np.array([cam.cx, cam.cy])
+            if np.all(np.abs(uv) < 1e6):  # within cv2's fixed-point range
+                mask = np.zeros((cam.height, cam.width), dtype=np.uint8)
+                points = np.round(uv * POLYGON_SUBPIXELS).astype(np.int32)
+                cv2.fillConvexPoly(mask, points, 1, lineType=cv2.LINE_8, shift=POLYGON_SHIFT)
+                return mask.view(bool)
+        return _opening_by_rays(stereo, T_cart_left, cart)
 
-    def crop(
-        self, points_cart: np.ndarray, through_opening: np.ndarray, cart: CartSpec
-    ) -> np.ndarray:
-        """The points inside the interior prism that the camera can see (module docstring,
-        step 4): (m, 3) float64, m. through_opening: (n,) bool, the point's ray crosses the
-        rim rectangle (the others were matched on a wall's outside or seen through it)."""
-        p = points_cart
-        floor = cart.floor_z(p[:, 0], p[:, 1])
-        keep = np.asarray(through_opening, dtype=bool).copy()
-        keep &= np.abs(p[:, 0]) <= 0.5 * cart.length_m - self.margin_m
-        keep &= np.abs(p[:, 1]) <= 0.5 * cart.width_m - self.margin_m
-        keep &= p[:, 2] >= floor - CROP_BELOW_FLOOR_M
-        keep &= p[:, 2] <= cart.rim_z_m + CROP_ABOVE_RIM_M
-        return p[keep]
+    def cart_points(
+        self,
+        disp_px: np.ndarray,
+        keep: np.ndarray,
+        stereo: StereoCamera,
+        T_cart_left: np.ndarray,
+        cart: CartSpec,
+        scale: float = 1.0,
+    ) -> tuple[np.ndarray, int]:
+        """Cart-frame points of the valid disparities of the ``keep`` pixels that lie in
+        the interior prism (module docstring, step 4), and the count of valid kept pixels.
+
+        disp_px: (H, W) disparity in units of 1/``scale`` px (float32 px, NaN = invalid;
+        or SGBM's raw int16 with scale 1/16). keep: (H, W) bool, the pixels whose ray
+        crosses the rim rectangle and that pass the texture filter (a point seen through a
+        wall was matched on the wall's outside). Returns ((n, 3) float64 m, count).
+        """
+        cam = stereo.left
+        intrinsics = np.array([cam.fx, cam.fy, cam.cx, cam.cy, stereo.focal_px * stereo.baseline_m])
+        hx = 0.5 * cart.length_m - self.margin_m
+        hy = 0.5 * cart.width_m - self.margin_m
+        box = np.array([-hx, hx, -hy, hy, -CROP_BELOW_FLOOR_M, cart.rim_z_m + CROP_ABOVE_RIM_M])
+        p, n_valid = prism_points(
+            np.ascontiguousarray(disp_px),
+            np.ascontiguousarray(keep, dtype=np.bool_),
+            intrinsics,
+            np.ascontiguousarray(T_cart_left, dtype=np.float64),
+            box,
+            scale,
+            blind_columns(self.config),
+        )
+        if cart.floor.kind != "flat" and len(p):
+            p = p[p[:, 2] >= cart.floor_z(p[:, 0], p[:, 1]) - CROP_BELOW_FLOOR_M]
+        return p, n_valid
 
     def cell_heights(self, points_cart: np.ndarray, cart: CartSpec) -> Heightmap:
-        """The IPM-grid cart-frame heightmap of cropped points (step 5): (32, 18) z, m."""
+        """The IPM-grid cart-frame heightmap of cropped points (step 5): (32, 18) z, m.
+        points_cart: (n, 3) float m, cart frame; points outside the grid go to its edge
+        cells."""
         grid = Heightmap.covering(cart.length_m, cart.width_m, IPM_GRID_SHAPE)
         nx, ny = IPM_GRID_SHAPE
-        z_out = np.full(IPM_GRID_SHAPE, np.nan)
-        if len(points_cart):
-            i = np.floor((points_cart[:, 0] + 0.5 * cart.length_m) / grid.cell_xy_m[0])
-            j = np.floor((points_cart[:, 1] + 0.5 * cart.width_m) / grid.cell_xy_m[1])
-            i = np.clip(i.astype(np.int64), 0, nx - 1)
-            j = np.clip(j.astype(np.int64), 0, ny - 1)
-            cell = i * ny + j
-            z = points_cart[:, 2]
-            order = np.lexsort((z, cell))
-            cell_s, z_s = cell[order], z[order]
-            counts = np.bincount(cell_s, minlength=nx * ny)
-            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-            seen = counts >= self.min_points_per_cell
-            q = self.low_percentile / 100.0
-            anchor = np.full(nx * ny, np.nan)
-            idx = starts[seen] + np.floor(q * (counts[seen] - 1)).astype(np.int64)
-            anchor[seen] = z_s[idx]
-            below = z_s <= anchor[cell_s] + self.upper_band_m  # NaN anchor → False
-            k = np.bincount(cell_s, weights=below, minlength=nx * ny).astype(np.int64)
-            ok = seen & (k > 0)
-            lo = starts[ok] + (k[ok] - 1) // 2
-            hi = starts[ok] + k[ok] // 2
-            flat = np.full(nx * ny, np.nan)
-            flat[ok] = 0.5 * (z_s[lo] + z_s[hi])
-            z_out = flat.reshape(IPM_GRID_SHAPE)
-        return Heightmap(
-            grid.origin_xy_m, grid.cell_xy_m, z_out.astype(np.float32), np.isfinite(z_out)
+        p = np.asarray(points_cart, dtype=np.float64).reshape(-1, 3)
+        i = np.floor((p[:, 0] + 0.5 * cart.length_m) / grid.cell_xy_m[0])
+        j = np.floor((p[:, 1] + 0.5 * cart.width_m) / grid.cell_xy_m[1])
+        cell = np.clip(i.astype(np.int64), 0, nx - 1) * ny + np.clip(j.astype(np.int64), 0, ny - 1)
+        flat = banded_cell_median(
+            cell,
+            np.ascontiguousarray(p[:, 2]),
+            nx * ny,
+            self.min_points_per_cell,
+            self.low_percentile / 100.0,
+            self.upper_band_m,
         )
+        z = flat.reshape(IPM_GRID_SHAPE)
+        return Heightmap(grid.origin_xy_m, grid.cell_xy_m, z.astype(np.float32), np.isfinite(z))
 
     # -- the message ---------------------------------------------------------------------
 
@@ -360,6 +406,7 @@ class StereoIPM:
         cart: CartSpec,
         timestamp_s: float,
         pose_error: np.ndarray | None = None,
+        stream: StreamState | None = None,
     ) -> IPMOutput:
         """The IPM message of one rectified pair (:meth:`analyse` without diagnostics).
 
@@ -367,12 +414,14 @@ class StereoIPM:
         ``stereo.right`` (``stereo.width`` × ``stereo.height``). T_world_cart: (4, 4) float
         cart pose from the vehicle state, m. pose_error: optional (4, 4) rigid error applied
         as ``T_world_cart @ pose_error`` (the pose the IPM believes). timestamp_s: s.
+        stream: the auger state from the vehicle state; with it (and the auger on) the
+        impact cell is where the grain trajectory meets the measured surface.
 
         Returns heights (32, 18) relative to the rim, NaN where unseen; status ``active``
         or ``not_ready`` (module docstring).
         """
         return self.analyse(
-            left_u8, right_u8, stereo, T_world_cart, cart, timestamp_s, pose_error
+            left_u8, right_u8, stereo, T_world_cart, cart, timestamp_s, pose_error, stream
         ).output
 
     def analyse(
@@ -384,6 +433,7 @@ class StereoIPM:
         cart: CartSpec,
         timestamp_s: float,
         pose_error: np.ndarray | None = None,
+        stream: StreamState | None = None,
     ) -> StereoIPMResult:
         """As :meth:`process`, with the disparity and the reason for the status."""
         left = _grey(left_u8, "left_u8")
@@ -403,18 +453,20 @@ class StereoIPM:
         opening = self.opening_mask(stereo, T_cart_left, cart)
         n_open = int(opening.sum())
         if n_open == 0:
-            return StereoIPMResult(empty, "out_of_view", 0.0, 0, None)
+            return StereoIPMResult(empty, "out_of_view", 0.0, 0)
         grey = left[opening].astype(np.float64)
         if grey.mean() <= self.dark_mean_grey:
-            return StereoIPMResult(empty, "dark", 0.0, 0, None)
+            return StereoIPMResult(empty, "dark", 0.0, 0)
         if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
-            return StereoIPMResult(empty, "saturated", 0.0, 0, None)
+            return StereoIPMResult(empty, "saturated", 0.0, 0)
 
-        disp = disparity_px(left, right, self.config)
-        disp[~textured(left, self.min_texture_grey)] = np.nan
-        share = float(np.count_nonzero(np.isfinite(disp) & opening)) / n_open
-        points, pix = self.points_cart(disp, stereo, T_cart_left)
-        points = self.crop(points, opening[pix[:, 0], pix[:, 1]], cart)
+        raw = self.config.matcher().compute(left, right)
+        keep = textured_within(left, opening, self.min_texture_grey)
+        min_raw = self.config.min_disparity * 16
+        if min_raw > 0:
+            keep &= raw >= min_raw
+        points, n_valid = self.cart_points(raw, keep, stereo, T_cart_left, cart, 1.0 / 16.0)
+        share = n_valid / n_open
         hm = self.cell_heights(points, cart)
         reason: Reason = "ok"
         if share < self.min_valid_share:
@@ -422,8 +474,82 @@ class StereoIPM:
         elif not hm.valid.any():
             reason = "no_cell_seen"
         status: IPMStatus = "active" if reason == "ok" else "not_ready"
-        out = IPMOutput.from_heightmap(hm, cart, status, timestamp_s, min_coverage=1.0)
-        return StereoIPMResult(out, reason, share, len(points), disp)
+        impact = None
+        if stream is not None and stream.auger_on and status == "active":
+            boot_cart = np.linalg.inv(T_world_cart) @ np.append(stream.boot_world_m, 1.0)
+            impact = measured_impact_xy(hm, cart, boot_cart[:3], stream.exit_velocity_cart_mps)
+        out = IPMOutput.from_heightmap(hm, cart, status, timestamp_s, impact, min_coverage=1.0)
+        return StereoIPMResult(
+            out, reason, share, len(points), _LazyDisparity(raw, keep, self.config)
+        )
+
+
+@dataclass(frozen=True)
+class StreamState:
+    """The auger state the IPM receives with the vehicle state (section 5.2.1).
+
+    boot_world_m: (3,) float64 auger boot position, world frame, m. exit_velocity_cart_mps:
+    (3,) float64 grain velocity leaving the boot, cart frame, m/s. auger_on: whether grain
+    flows.
+    """
+
+    boot_world_m: np.ndarray
+    exit_velocity_cart_mps: np.ndarray
+    auger_on: bool = True
+
+
+def measured_impact_xy(
+    hm: Heightmap, cart: CartSpec, boot_cart_m: np.ndarray, exit_velocity_cart_mps: np.ndarray
+) -> tuple[float, float]:
+    """Cart-frame (x, y), m, where the grain trajectory from ``boot_cart_m`` ((3,) m) meets
+    the measured surface ``hm`` (IPM grid, cart frame). Unseen cells take the height of the
+    nearest seen cell (the floor when none is seen); wall tops stop the stream at the rim;
+    the ground lies ``cart.floor_height_m`` below the floor."""
+    from scipy.ndimage import distance_transform_edt
+
+    if hm.valid.any():
+        _, (ii, jj) = distance_transform_edt(~hm.valid, return_indices=True)
+        z = np.asarray(hm.z, dtype=np.float64)[ii, jj]
+    else:
+        xc, yc = hm.cell_centres()
+        z = cart.floor_z(xc[:, None], yc[None, :])
+    nx, ny = hm.shape
+    hx, hy = 0.5 * cart.length_m, 0.5 * cart.width_m
+    ground = -cart.floor_height_m
+    wall = max(cart.wall_thickness_m, 1e-3)
+
+    def surface_at(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        i = np.floor((x + hx) / hm.cell_xy_m[0]).astype(np.int64)
+        j = np.floor((y + hy) / hm.cell_xy_m[1]).astype(np.int64)
+        inside = (np.abs(x) <= hx) & (np.abs(y) <= hy)
+        surface = np.full(x.shape, ground)
+        surface[inside] = z[np.clip(i[inside], 0, nx - 1), np.clip(j[inside], 0, ny - 1)]
+        ax, ay = np.abs(x), np.abs(y)
+        in_wall = (ax <= hx + wall) & (ay <= hy + wall) & ~inside
+        surface[in_wall] = cart.rim_z_m
+        return surface, in_wall
+
+    cell = min(hm.cell_xy_m)
+    return stream_impact(boot_cart_m, exit_velocity_cart_mps, surface_at, cell, ground)
+
+
+def _opening_by_rays(stereo: StereoCamera, T_cart_left: np.ndarray, cart: CartSpec) -> np.ndarray:
+    """:meth:`StereoIPM.opening_mask` by intersecting every pixel's ray with the rim plane."""
+    cam = stereo.left
+    u = np.arange(cam.width, dtype=np.float64)
+    v = np.arange(cam.height, dtype=np.float64)
+    R, c = T_cart_left[:3, :3], T_cart_left[:3, 3]
+    # Ray direction in the cart frame: R @ ((u − cx)/f, (v − cy)/f, 1).
+    du = (u - cam.cx) / cam.fx
+    dv = (v - cam.cy) / cam.fy
+    dz = R[2, 0] * du[None, :] + R[2, 1] * dv[:, None] + R[2, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (cart.rim_z_m - c[2]) / dz
+        x = c[0] + t * (R[0, 0] * du[None, :] + R[0, 1] * dv[:, None] + R[0, 2])
+        y = c[1] + t * (R[1, 0] * du[None, :] + R[1, 1] * dv[:, None] + R[1, 2])
+        inside = (t > 0.0) & (np.abs(x) <= 0.5 * cart.length_m)
+        inside &= np.abs(y) <= 0.5 * cart.width_m
+    return inside & np.isfinite(t)
 
 
 #: Why a frame got its status.
@@ -444,4 +570,26 @@ class StereoIPMResult:
     reason: Reason
     valid_share: float
     n_points: int
-    disparity_px: np.ndarray | None
+    _disparity: _LazyDisparity | None = field(default=None, repr=False)
+
+    @property
+    def disparity_px(self) -> np.ndarray | None:
+        """(H, W) float32 left disparity over the used pixels (cart opening, textured),
+        px, NaN elsewhere and where invalid; None when SGBM did not run. Made on first
+        use."""
+        return None if self._disparity is None else self._disparity.get()
+
+
+class _LazyDisparity:
+    """SGBM's raw output, converted to float px only when asked for."""
+
+    def __init__(self, raw: np.ndarray, keep: np.ndarray, config: SGBMConfig) -> None:
+        self._raw, self._keep, self._config = raw, keep, config
+        self._value: np.ndarray | None = None
+
+    def get(self) -> np.ndarray:
+        if self._value is None:
+            d = disparity_from_raw(self._raw, self._config)
+            d[~self._keep] = np.nan
+            self._value = d
+        return self._value

@@ -27,15 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage, special
 
-from scenes.constants import FILL_CELL_M, GRAVITY_MPS2
+from scenes.constants import FILL_CELL_M
 from scenes.fill_kernel import continue_past_wall, make_work, pour_kernel, relax_slopes
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, GrainSpec
+from scenes.trajectory import stream_impact
 
 #: Allowed grid cell sizes, m (issue range 1 cm to 50 cm, with margin).
 CELL_RANGE_M = (0.005, 1.0)
-#: Trajectory samples per cell length when searching the impact point.
-_TRAJECTORY_SAMPLES_PER_CELL = 4
 #: Jostling below this σ in cells is a no-op (the Gaussian is narrower than 1/1000 cell).
 _MIN_JOSTLE_SIGMA_CELLS = 1e-3
 #: Discrete Gaussian taps smaller than this are dropped (relative to the sum, 1).
@@ -353,35 +352,7 @@ class GrainFillModel:
         return self._impact_point(_finite("auger_xyz_m", auger_xyz_m, (3,)))
 
     def _impact_point(self, a: np.ndarray) -> tuple[float, float]:
-        vx, vy, vz = (float(v) for v in self._exit_velocity)
-        g = GRAVITY_MPS2
-        # The stream can fall no lower than the ground: sample until it gets there.
-        drop = a[2] - self.ground_z_m
-        if drop <= 0.0:
-            return (float(a[0]), float(a[1]))
-        t_end = (vz + math.sqrt(vz * vz + 2.0 * g * drop)) / g
-        speed = math.hypot(vx, vy)
-        n = max(2, math.ceil(speed * t_end * _TRAJECTORY_SAMPLES_PER_CELL / self.cell_m) + 1)
-        t = np.linspace(0.0, t_end, n)
-        x = a[0] + vx * t
-        y = a[1] + vy * t
-        z = a[2] + vz * t - 0.5 * g * t * t
-        surface, in_wall = self._surface_at(x, y)
-        below = np.flatnonzero(z <= surface)
-        hit = int(below[0]) if len(below) else n - 1
-        if hit == 0:
-            return (float(x[0]), float(y[0]))
-        if in_wall[hit]:
-            # Stopped by a wall: the grain drops on the approach side.
-            before = np.flatnonzero(~in_wall[:hit])
-            k = int(before[-1]) if len(before) else 0
-            return (float(x[k]), float(y[k]))
-        # Refine inside the last interval: z(t) = surface height of the hit cell.
-        h = surface[hit]
-        disc = vz * vz + 2.0 * g * (a[2] - h)
-        t_hit = (vz + math.sqrt(max(disc, 0.0))) / g
-        t_hit = min(max(t_hit, t[hit - 1]), t[hit])
-        return (float(a[0] + vx * t_hit), float(a[1] + vy * t_hit))
+        return stream_impact(a, self._exit_velocity, self._surface_at, self.cell_m, self.ground_z_m)
 
     # -- helpers ---------------------------------------------------------------------------
 

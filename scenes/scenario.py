@@ -164,6 +164,20 @@ def preset_names(section: str | None = None) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.yaml"))
 
 
+def section_preset(section: str, name: str) -> Any:
+    """The spec of one section preset (e.g. ``section_preset("lighting", "night")`` →
+    :class:`LightingSpec`), validated as a scenario would be; ScenarioError when unknown."""
+    if section not in PRESET_SECTIONS:
+        raise ScenarioError(
+            f"preset section {section!r}: unknown (allowed: {', '.join(PRESET_SECTIONS)})"
+        )
+    raw, source = _preset_section(section, name, section, "<preset>")
+    merged = _Merged()
+    merged.sources[""] = source
+    hints = typing.get_type_hints(Scenario)
+    return _build(hints[section], raw, f"{section}.", merged)
+
+
 def preset_summary(section: str | None, name: str) -> str:
     """The one-line ``summary`` of a preset file."""
     folder = PRESET_DIR if section is None else PRESET_DIR / section

@@ -282,3 +282,113 @@ def test_arguments_are_checked(half_full) -> None:
         StereoIPM().process(left[:10], right, rig, world.T_world_cart, world.cart, 0)
     with pytest.raises(ValueError, match="T_world_cart"):
         StereoIPM().process(left, right, rig, np.eye(3), world.cart, 0)
+
+
+# -- the compiled steps against plain numpy ---------------------------------------------------
+
+
+def test_opening_polygon_matches_the_per_pixel_rays_up_to_its_outline(unloading) -> None:
+    """The filled projection of the rim rectangle and the per-pixel ray test agree except
+    on pixels within two pixels of the outline (the rasterised polygon's corners)."""
+    from ipm_eval.stereo_ipm import _opening_by_rays
+
+    world, rig, _, _ = unloading
+    T = np.linalg.inv(world.T_world_cart) @ rig.left.T_world_cam
+    fast = StereoIPM.opening_mask(rig, T, world.cart)
+    exact = _opening_by_rays(rig, T, world.cart)
+    assert exact.sum() > 0.2 * exact.size
+    differ = fast != exact
+    # A differing pixel always has a neighbour of the other kind (it is on the outline).
+    from scipy.ndimage import binary_dilation, binary_erosion
+
+    outline = binary_dilation(exact, iterations=2) & ~binary_erosion(exact, iterations=2)
+    assert not np.any(differ & ~outline)
+    assert differ.sum() <= 2 * outline.sum()
+
+
+def test_prism_points_equal_the_numpy_back_projection() -> None:
+    from ipm_eval.stereo_kernel import prism_points
+
+    rng = np.random.default_rng(3)
+    H, W = 40, 60
+    disp = rng.uniform(-2.0, 40.0, (H, W)).astype(np.float32)
+    disp[rng.random((H, W)) < 0.1] = np.nan
+    keep = rng.random((H, W)) < 0.8
+    fx, fy, cx, cy, fB = 300.0, 310.0, 29.5, 19.5, 60.0
+    a = np.radians(30.0)
+    T = np.eye(4)
+    T[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    T[:3, 3] = [0.1, -0.2, 3.0]
+    box = np.array([-1.0, 1.0, -1.5, 1.5, 0.0, 6.0])
+    got, n_valid = prism_points(disp, keep, np.array([fx, fy, cx, cy, fB]), T, box)
+    v, u = np.nonzero(keep & (np.nan_to_num(disp, nan=-1.0) > 0))
+    assert n_valid == len(v)
+    z = fB / disp[v, u].astype(np.float64)
+    cam = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
+    p = cam @ T[:3, :3].T + T[:3, 3]
+    inside = (
+        (p[:, 0] >= box[0]) & (p[:, 0] <= box[1]) & (p[:, 1] >= box[2]) & (p[:, 1] <= box[3])
+    )
+    inside &= (p[:, 2] >= box[4]) & (p[:, 2] <= box[5])
+    assert 0 < inside.sum() < len(p)
+    np.testing.assert_allclose(got, p[inside], rtol=0, atol=1e-12)
+    # SGBM's int16 fixed point (1/16 px) and its blind strip give the same points.
+    raw = np.where(np.isfinite(disp), np.round(disp * 16), -16).astype(np.int16)
+    fixed, _ = prism_points(raw, keep, np.array([fx, fy, cx, cy, fB]), T, box, 1 / 16, 7)
+    d = raw.astype(np.float64) / 16
+    v, u = np.nonzero(keep & (d > 0) & (np.arange(W)[None, :] >= 7))
+    z = fB / d[v, u]
+    p = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1) @ T[:3, :3].T + T[:3, 3]
+    inside = np.all((p >= box[0::2]) & (p <= box[1::2]), axis=1)
+    np.testing.assert_allclose(fixed, p[inside], rtol=0, atol=1e-12)
+
+
+def test_banded_cell_median_equals_a_sort_per_cell() -> None:
+    from ipm_eval.stereo_kernel import banded_cell_median
+
+    rng = np.random.default_rng(4)
+    n_cells = 50
+    cell = rng.integers(0, n_cells, 3000).astype(np.int64)
+    z = rng.normal(1.0, 0.2, 3000) + (rng.random(3000) < 0.3) * rng.uniform(0.5, 2.0, 3000)
+    got = banded_cell_median(cell, z, n_cells, 20, 0.1, 0.3)
+    for c in range(n_cells):
+        values = np.sort(z[cell == c])
+        if len(values) < 20:
+            assert np.isnan(got[c])
+            continue
+        anchor = values[int(np.floor(0.1 * (len(values) - 1)))]
+        assert got[c] == np.median(values[values <= anchor + 0.3]), c
+
+
+def test_impact_cell_from_the_vehicle_state_matches_the_truth(unloading) -> None:
+    """With the auger state, the impact cell is where the trajectory meets the measured
+    surface: the true impact's cell (the fill model's, on its own surface)."""
+    from ipm_eval.ipm_output import impact_cell_of
+    from ipm_eval.stereo_ipm import StreamState
+
+    world, rig, left, right = unloading
+    stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, True)
+    out = StereoIPM().process(left, right, rig, world.T_world_cart, world.cart, 0.0, stream=stream)
+    assert out.impact_cell == impact_cell_of(world.impact_xy_m, world.cart)
+    off = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, False)
+    assert StereoIPM().process(
+        left, right, rig, world.T_world_cart, world.cart, 0.0, stream=off
+    ).impact_cell is None
+
+
+def test_empty_cart_is_not_ready() -> None:
+    """An empty cart with the auger off: nothing but the painted floor and walls, which the
+    texture filter drops, so too few valid disparities."""
+    import dataclasses
+
+    import scenes
+    from sensors.capture import StereoCapturer, frame_rng
+
+    s = scenes.load_scenario("default")
+    world = dataclasses.replace(s.world_at(0.0), flow_m3s=0.0)
+    assert float(world.grain.z.max()) <= world.cart.depth_m  # no grain above the floor
+    cap = StereoCapturer(s.camera("ipm")).capture(world, frame_rng(0, 0))
+    res = StereoIPM().analyse(cap.left, cap.right, cap.rig, world.T_world_cart, world.cart, 0.0)
+    assert res.reason == "few_valid_disparities"
+    assert res.output.status == "not_ready"
+    _assert_no_stray_nan(res.output)

@@ -1,0 +1,247 @@
+"""One stereo frame of a scenario camera: render both views, form the images a camera
+delivers, and (only when asked) the ground truth that goes with them.
+
+:class:`StereoCapturer` keeps what lasts across frames of one camera (the rasterizer, the
+scene meshes, the dust on the lens, the raindrops) so a sequence of frames uploads only
+what changed; every draw comes from the ``numpy.random.Generator`` passed per frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Collection
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from render.geometry import SceneGeometry
+from render.lights import light_rig
+from render.meshes import build_scene, update_scene
+from render.raster import Rasterizer
+from scenes.world import CameraSpec, WorldState
+from sensors.camera import PinholeCamera
+from sensors.imaging import form_image
+from sensors.lens_dust import LensDust
+from sensors.rain import Raindrops
+from sensors.stereo import StereoCamera, disparity_from_depth
+
+#: Ground truth a capture can add to the two images.
+TRUTH_LAYERS = ("depth", "labels", "disparity")
+
+
+@dataclass(frozen=True, eq=False)
+class StereoCapture:
+    """A formed stereo frame and the ground truth asked for.
+
+    Attributes
+    ----------
+    rig:
+        The rectified rig at its pose in the frame's world.
+    left, right:
+        (H, W, 3) uint8 RGB images as the cameras deliver them.
+    exposure_s:
+        (left, right) exposure times, s.
+    depth_left_m, depth_right_m:
+        (H, W) float32 depth along each optical axis, m, NaN = no hit (None unless
+        ``"depth"`` or ``"disparity"`` was asked for).
+    labels_left:
+        (H, W) uint8 :class:`render.Label` ids of the left view (None unless asked for).
+    disparity_px:
+        (H, W) float32 ground-truth left disparity f·B/Z, px, NaN where there is no hit or
+        the right camera cannot see the point (None unless asked for).
+    """
+
+    rig: StereoCamera
+    left: np.ndarray
+    right: np.ndarray
+    exposure_s: tuple[float, float]
+    depth_left_m: np.ndarray | None = None
+    depth_right_m: np.ndarray | None = None
+    labels_left: np.ndarray | None = None
+    disparity_px: np.ndarray | None = None
+
+
+def sun_on_lens(world: WorldState, T_world_cam: np.ndarray) -> np.ndarray:
+    """(3,) float64 direct sunlight falling on a lens at pose ``T_world_cam``, renderer
+    units: the sun's irradiance times the cosine between the optical axis and the sun
+    (zero when the sun is behind the lens, below the horizon, or off)."""
+    rig = light_rig(world)
+    sun = np.asarray(rig.sun_rgb, dtype=np.float64)
+    axis = np.asarray(T_world_cam, dtype=np.float64)[:3, 2]
+    cos = float(axis @ np.asarray(rig.sun_direction_world, dtype=np.float64))
+    return sun * max(cos, 0.0)
+
+
+def cart_roi_mask(world: WorldState, camera: PinholeCamera) -> np.ndarray | None:
+    """(H, W) bool image region of the cart's interior, from the vehicle state alone (the
+    rim rectangle and the floor's footprint projected into the image); None when any
+    corner lies behind the camera (the metering then falls back to the full image)."""
+    import cv2
+
+    cart = world.cart
+    hx, hy = 0.5 * cart.length_m, 0.5 * cart.width_m
+    corners = np.array(
+        [(sx * hx, sy * hy, z) for z in (0.0, cart.rim_z_m) for sx in (-1, 1) for sy in (-1, 1)]
+    )
+    T = np.asarray(world.T_world_cart, dtype=np.float64)
+    uv, z = camera.project(corners @ T[:3, :3].T + T[:3, 3])
+    if not np.all(z > 0.0):
+        return None
+    hull = cv2.convexHull(np.round(uv).astype(np.int32))
+    mask = np.zeros((camera.height, camera.width), dtype=np.uint8)
+    cv2.fillConvexPoly(mask, hull, 1)
+    return mask.astype(bool)
+
+
+class StereoCapturer:
+    """Captures frames of one stereo camera spec (``spec.baseline_m`` > 0).
+
+    Parameters
+    ----------
+    spec:
+        The scenario camera.
+    base_dir:
+        Folder that relative mesh paths of the scenario resolve against.
+    raster:
+        A rasterizer to share (default: a new one).
+    """
+
+    def __init__(
+        self,
+        spec: CameraSpec,
+        *,
+        base_dir: Path | None = None,
+        raster: Rasterizer | None = None,
+    ) -> None:
+        if not spec.baseline_m > 0.0:
+            raise ValueError(
+                f"camera {spec.name!r}: baseline_m must be > 0 m for a stereo capture, "
+                f"got {spec.baseline_m!r}"
+            )
+        self.spec = spec
+        self._base_dir = base_dir
+        self._raster = raster if raster is not None else Rasterizer()
+        self._scene: SceneGeometry | None = None
+        self._dust: tuple[LensDust, LensDust] | None = None
+        self._rain: tuple[Raindrops, Raindrops] | None = None
+        self._rain_t_s: float | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W) of the images, px."""
+        return (self.spec.height_px, self.spec.width_px)
+
+    def _lens(
+        self, t_s: float, rng: np.random.Generator
+    ) -> tuple[tuple[LensDust, LensDust] | None, tuple[Raindrops, Raindrops] | None]:
+        imaging = self.spec.imaging
+        if self._dust is None and imaging.dust.count > 0:
+            self._dust = (
+                LensDust.sample(imaging.dust, self.shape, rng),
+                LensDust.sample(imaging.dust, self.shape, rng),
+            )
+        if imaging.rain.count > 0:
+            if self._rain is None:
+                self._rain = (
+                    Raindrops.sample(imaging.rain, self.shape, rng),
+                    Raindrops.sample(imaging.rain, self.shape, rng),
+                )
+            elif self._rain_t_s is not None and t_s > self._rain_t_s:
+                dt = t_s - self._rain_t_s
+                self._rain = (self._rain[0].advance(dt, rng), self._rain[1].advance(dt, rng))
+            self._rain_t_s = t_s
+        return self._dust, self._rain
+
+    def capture(
+        self,
+        world: WorldState,
+        rng: np.random.Generator,
+        truth: Collection[str] = (),
+    ) -> StereoCapture:
+        """Render and form both views of ``world``; ``truth`` names any of
+        :data:`TRUTH_LAYERS` to add. Only what is asked for is rendered: without truth each
+        view is one colour pass."""
+        unknown = set(truth) - set(TRUTH_LAYERS)
+        if unknown:
+            raise ValueError(
+                f"truth: unknown layer(s) {sorted(unknown)}; allowed: {', '.join(TRUTH_LAYERS)}"
+            )
+        rig = StereoCamera.from_spec(self.spec, world)
+        cameras = (rig.left, rig.right)
+        if self._scene is None:
+            self._scene = build_scene(world, list(cameras), base_dir=self._base_dir)
+        else:
+            update_scene(self._scene, world)
+        want_depth = "depth" in truth or "disparity" in truth
+        dust, rain = self._lens(world.t_s, rng)
+        images, exposures, depths = [], [], []
+        labels = None
+        for i, cam in enumerate(cameras):
+            outputs = ["rgb"]
+            if want_depth:
+                outputs.append("depth")
+            if i == 0 and "labels" in truth:
+                outputs.append("labels")
+            roi = None
+            if self.spec.imaging.exposure.roi == "cart":
+                roi = cart_roi_mask(world, cam)
+                if roi is None or not roi.any():
+                    roi = np.ones(self.shape, dtype=bool)
+            rendered = self._raster.render(world, cam, tuple(outputs), scene=self._scene)
+            formed = form_image(
+                rendered["rgb"],
+                self.spec.imaging,
+                rng,
+                roi_mask=roi,
+                sun_radiance_in_view=sun_on_lens(world, cam.T_world_cam),
+                dust=None if dust is None else dust[i],
+                rain=None if rain is None else rain[i],
+            )
+            images.append(formed.image)
+            exposures.append(formed.exposure_s)
+            if want_depth:
+                depths.append(rendered["depth"].astype(np.float32))
+            if "labels" in rendered:
+                labels = rendered["labels"]
+        disparity = None
+        if "disparity" in truth:
+            d, occluded = disparity_from_depth(depths[0], depths[1], rig)
+            disparity = np.where(occluded, np.float32(np.nan), d).astype(np.float32)
+        return StereoCapture(
+            rig=rig,
+            left=images[0],
+            right=images[1],
+            exposure_s=(exposures[0], exposures[1]),
+            depth_left_m=depths[0] if want_depth else None,
+            depth_right_m=depths[1] if want_depth else None,
+            labels_left=labels,
+            disparity_px=disparity,
+        )
+
+
+def sized(spec: CameraSpec, width_px: int, height_px: int) -> CameraSpec:
+    """``spec`` at another resolution (same field of view)."""
+    for name, value in (("width_px", width_px), ("height_px", height_px)):
+        if not (isinstance(value, int) and 8 <= value <= 8192):
+            raise ValueError(f"{name} must be an integer in [8, 8192] px, got {value!r}")
+    return dataclasses.replace(spec, width_px=width_px, height_px=height_px)
+
+
+def frame_rng(seed: int, frame: int) -> np.random.Generator:
+    """The random stream of frame ``frame`` of a run seeded ``seed``: independent of how
+    frames are split between workers."""
+    if not (isinstance(seed, int) and seed >= 0 and isinstance(frame, int) and frame >= 0):
+        raise ValueError(f"seed and frame must be integers >= 0, got {seed!r}, {frame!r}")
+    return np.random.default_rng(np.random.SeedSequence([seed, frame]))
+
+
+__all__ = [
+    "TRUTH_LAYERS",
+    "StereoCapture",
+    "StereoCapturer",
+    "cart_roi_mask",
+    "frame_rng",
+    "sized",
+    "sun_on_lens",
+]

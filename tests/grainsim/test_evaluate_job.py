@@ -1,0 +1,170 @@
+"""``grainsim evaluate-frames``: argument checks, the summary's arithmetic, and a run on the
+renderer holding the IPM issue's dust and night targets."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from grainsim.cli import EXIT_BAD_INPUT, main
+from grainsim.errors import UsageError
+from grainsim.evaluate_job import (
+    CONDITIONS,
+    CONFIDENTLY_WRONG_MAE_M,
+    fill_state_times,
+    make_plan,
+    run_evaluation,
+    summarise,
+)
+from scenes import load_scenario
+
+#: The issue's bounds on the dusty and night frames.
+DUST_NIGHT_MAE_M = 0.15
+CONFIDENTLY_WRONG_RATE = 0.05
+
+
+def _csv_rows(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_fill_states_are_the_middles_of_equal_slices_of_the_unload() -> None:
+    s = load_scenario("default")  # unload 0 → 384 s
+    assert fill_state_times(s, 4) == (48.0, 144.0, 240.0, 336.0)
+    assert fill_state_times(s, 1) == (192.0,)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"states": 0}, "--states"),
+        ({"conditions": ["day", "night"]}, "unknown condition"),
+        ({"camera": "chase"}, "not a stereo camera"),
+        ({"camera": "nope"}, "nope"),
+        ({"lidar": "roof"}, "unknown LiDAR"),
+        ({"p": -1}, "--p"),
+        ({"resolution": (4, 720)}, "--resolution"),
+    ],
+)
+def test_bad_arguments_name_what_is_wrong(kwargs: dict, match: str) -> None:
+    with pytest.raises(Exception, match=match) as info:
+        make_plan(load_scenario("default"), **kwargs)
+    assert isinstance(info.value, UsageError) or type(info.value).__name__ == "ScenarioError"
+
+
+def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    status = main(["evaluate-frames", "default", "--out", str(out), "--conditions", "noon"])
+    assert status == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "noon" in err[0] and "day_auger_off" in err[0]
+    assert not out.exists()
+
+
+def _row(condition: str, status: str, mae: float, coverage: float = 0.5) -> dict:
+    nan = math.nan
+    return {
+        "condition": condition,
+        "status": status,
+        "mae_m": mae,
+        "coverage": coverage,
+        "neighbourhood_mae_m": nan,
+        "share_over_15cm": nan,
+        "d1": nan,
+        "bad2": nan,
+        "confidently_wrong": status == "active" and mae > CONFIDENTLY_WRONG_MAE_M,
+    }
+
+
+def test_summary_means_over_active_frames_and_counts_confidently_wrong() -> None:
+    rows = [
+        _row("night", "active", 0.02, 0.4),
+        _row("night", "active", 0.20, 0.6),  # confidently wrong
+        _row("night", "not_ready", math.nan, 0.0),
+        _row("day_auger_off", "active", 0.01, 0.7),
+    ]
+    lidar = [
+        {"mae_m": 0.01, "coverage": 1.0, "measured_coverage": 0.8},
+        {"mae_m": 0.03, "coverage": 1.0, "measured_coverage": 0.6},
+    ]
+    s = summarise(rows, lidar)
+    night = s["ipm"]["night"]
+    assert night["frames"] == 3 and night["active_frames"] == 2
+    assert night["not_ready_rate"] == pytest.approx(1 / 3)
+    assert night["mae_m"] == pytest.approx(0.11)
+    assert night["coverage"] == pytest.approx(0.5)
+    assert night["d1"] is None
+    assert s["ipm"]["confidently_wrong_rate"] == pytest.approx(0.25)
+    assert s["lidar_benchmark"]["mae_m"] == pytest.approx(0.02)
+    assert s["lidar_benchmark"]["measured_coverage"] == pytest.approx(0.7)
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """The default scenario at 1280 × 720: two fill states × day (auger off), dust (auger
+    on, dusty air and lens) and night (auger on)."""
+    out = tmp_path_factory.mktemp("evaluate") / "run"
+    plan = make_plan(
+        load_scenario("default"),
+        states=2,
+        conditions=["day_auger_off", "dust_auger_on", "night"],
+    )
+    assert (plan.camera.width_px, plan.camera.height_px) == (1280, 720)
+    summary, _ = run_evaluation(plan, out)
+    return out, summary
+
+
+def test_outputs_and_summary_keys(evaluated: tuple[Path, dict]) -> None:
+    out, summary = evaluated
+    rows = _csv_rows(out / "frames.csv")
+    assert len(rows) == 6
+    assert {r["condition"] for r in rows} == {"day_auger_off", "dust_auger_on", "night"}
+    assert len(list((out / "figures").glob("frame_*.png"))) == 6
+    assert len(_csv_rows(out / "lidar.csv")) == 2
+    on_disk = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    for key in (
+        "ipm.day_auger_off.mae_m",
+        "ipm.day_auger_off.coverage",
+        "ipm.dust_auger_on.mae_m",
+        "ipm.night.mae_m",
+        "ipm.confidently_wrong_rate",
+        "lidar_benchmark.mae_m",
+        "lidar_benchmark.coverage",
+    ):
+        node = on_disk
+        for part in key.split("."):
+            node = node[part]
+        assert isinstance(node, float), key
+    assert on_disk["lidar_benchmark"]["coverage"] == 1.0
+    assert summary["ipm"]["frames"] == 6
+
+
+def test_dust_and_night_frames_are_within_15_cm_or_not_ready(
+    evaluated: tuple[Path, dict],
+) -> None:
+    out, summary = evaluated
+    rows = _csv_rows(out / "frames.csv")
+    for r in rows:
+        if r["condition"] in ("dust_auger_on", "night"):
+            assert r["status"] == "not_ready" or float(r["mae_m"]) <= DUST_NIGHT_MAE_M, r
+    assert summary["ipm"]["confidently_wrong_rate"] <= CONFIDENTLY_WRONG_RATE
+
+
+def test_day_auger_off_meets_the_mae_target(evaluated: tuple[Path, dict]) -> None:
+    _, summary = evaluated
+    day = summary["ipm"]["day_auger_off"]
+    assert day["not_ready_rate"] == 0.0
+    assert day["mae_m"] <= 0.05
+
+
+def test_every_condition_is_known_to_the_lighting_presets() -> None:
+    from scenes.scenario import section_preset
+
+    for c in CONDITIONS.values():
+        assert section_preset("lighting", c.lighting).kind == c.lighting
