@@ -7,41 +7,64 @@ Steps, as in the seed:
    least-squares fit over its inliers refines it, and ``R_LW`` is the minimal rotation
    (Rodrigues) taking the plane normal, oriented toward the sensor, onto +z. With the
    sensor's height above the plane this is the pose ``T_ground_sensor``.
-2. **Crop** (:func:`extract_heightmap`) to the cart interior prism in the cart frame:
-   |x| <= L/2, |y| <= W/2, z in [:data:`CROP_BELOW_FLOOR_M` below the lowest floor point,
+2. **Crop** (:func:`extract_heightmap`) to the cart interior prism in the cart frame and
+   the ring of cells over its walls (step 3): |x| <= L/2 + one cell, |y| <= W/2 + one
+   cell, z in [:data:`CROP_BELOW_FLOOR_M` below the lowest floor point,
    :data:`CROP_ABOVE_RIM_M` above the rim] — below the floor is nothing but noise; above
    it, a heaped load (grain may stand above the rim) and the tarp bows, which step 3 drops.
-3. **Binning** (Eq. 3.11) into square-ish cells tiling the interior. *Boundary cells* (the
-   ring of cells touching the interior's edge) take the mean of the highest
-   ``boundary_top_share`` (5 %) of their points, so the wall below the edge does not pull
-   them down. *Interior cells* take the mean of their lowest z cluster: a cell's sorted z
-   values are split at the first gap wider than ``cluster_gap_m``, and only the points
-   below it count — tarps, bows and brackets above the surface drop out. A cell that saw
+3. **Binning** (Eq. 3.11) on :func:`edged_grid`: the square-ish cells of
+   :func:`interior_grid` tiling the interior, plus one ring of cells of the same size just
+   outside it, over the walls. *Boundary cells* (the seed's boundary grids: the ring,
+   which holds the wall and whose value is the edge) take the mean of the highest
+   ``boundary_top_share`` (5 %) of their points, so the wall's face below the edge does
+   not pull them down. *Interior cells* — every cell of the interior grid, those next to
+   the walls too — take the mean of their lowest z cluster: a cell's sorted z values are
+   split at the first gap wider than ``cluster_gap_m``, and only the points below it
+   count — tarps, bows and brackets above the surface drop out. An interior cell that saw
    only a bow (its lowest cluster more than ``cluster_gap_m`` above every measured
    interior cell within :data:`NEIGHBOUR_RADIUS_CELLS`) counts as a hole (not in the seed).
-4. **Hole filling**: empty cells (occluded by bows and brackets, or never hit) are
-   interpolated linearly (``scipy.interpolate.griddata`` "linear" on the measured cell
-   centres — the seed's bi-linear interpolation on an irregular set of known cells) and,
-   outside the measured cells' convex hull, take the nearest measured cell.
+4. **Hole filling**: empty interior cells (occluded by bows and brackets, or never hit)
+   are interpolated linearly (``scipy.interpolate.griddata`` "linear" on the measured
+   interior cell centres — the seed's bi-linear interpolation on an irregular set of
+   known cells) and, outside the measured cells' convex hull, take the nearest measured
+   interior cell. The ring takes no part: its rim values would pull the grain up, and
+   its unmeasured cells stay empty.
 
 Frames: ``points_sensor`` are in the LiDAR frame (:mod:`sensors.lidar`: x forward, y
 left, z up), ``T_cart_sensor`` maps them into the cart frame (z = 0 at the lowest floor
 point, :class:`scenes.specs.CartSpec`). The output :class:`scenes.heightmap.Heightmap` is
 in the cart frame; ``.to_ipm_grid(L, W)`` puts it on the 32 × 18 IPM grid.
 
-The boundary rule reports the height of the *edge* (for an empty cart, the seed's Fig.
-3.8e: the rim). Against a grain fill model's heightmap, whose edge cells hold the grain
-surface, a boundary cell that sees the wall above the grain reads the rim height instead;
-``boundary_top_share=None`` treats boundary cells like interior ones (lowest cluster).
+Two heightmaps come out (:class:`HeightmapExtraction`): ``heightmap``, the interior grain
+heightmap a grain fill model's is compared with (what :func:`benchmark_heightmap`
+returns), and ``edged``, the interior plus the ring — the seed's Fig. 3.8e picture, whose
+ring reads the rim. The ring is one cell wide, starting at the walls' inner faces: with
+cells wider than the wall (5 cm against the 8.5 cm default) it holds the whole wall top
+and a strip outside it, below the rim; with narrower cells, only wall top. Either way
+its highest points are the rim, and the grid stays regular. ``boundary_top_share=None``
+turns the edge rule off: ring cells take their lowest cluster too (the wall's face with
+its top, for a wall seen from inside). Ring cells under a bow's end or the auger tube
+can read those (the seed's rule keeps whatever is highest).
 
-Measured (``tests/ipm_eval/test_lidar_benchmark.py``; default scenario's OS0-64
-"benchmark" LiDAR, 3 cm range noise, four tarp bows, 8.5 cm cells, MAE against the true
-heightmap, 100 % filled): Parker 1348 level at 0.9 m — 1.06 cm with
-``boundary_top_share=None`` (0.52 cm on the IPM grid), 5.4 cm with the seed's rule (its
-ring cells read the rim; interior cells 1.4 cm); the default unload at 120 s — 2.25 cm
-(``None``); at 300 s, heaped 0.6 m above the rim — 4.8 cm (the pile and the auger hide
-half the cells from the one LiDAR). Before filling the OS0-64 measures 79 %, 69 % and
-51 % of the cells.
+Measured (``tests/ipm_eval/test_lidar_benchmark.py`` and the same calls in a script;
+default scenario's OS0-64 "benchmark" LiDAR, 3 cm range noise, four tarp bows, 8.5 cm
+cells, the seed's rule, range-noise seeds 0 / 1; MAE of ``heightmap`` against the true
+heightmap, 100 % filled; the interior heightmap is the same with
+``boundary_top_share=None``):
+
+- Parker 1348 level at 0.9 m: 1.06 / 1.02 cm (0.52 cm on the IPM grid). The interior
+  cells next to the walls: 2.9-3.6 cm (the far wall's face, scattered into them by the
+  range noise, is one cluster with the grain); the rest: 0.9 cm.
+- The default unload at 120 s: 2.25 / 2.28 cm.
+- At 300 s, heaped 0.6 m above the rim: 4.8 cm (the pile and the auger hide half the
+  cells from the one LiDAR).
+- The empty cart, against its floor: 1.5 cm.
+
+Before filling the OS0-64 measures 79 %, 69 %, 51 % and 80 % of the interior cells. The
+ring reads the rim within 2-6 cm (medians per wall: the OS0-64's 1.4° rings strike the
+far wall ~8 cm apart in height and 5 % of the far ring's points lie on the wall top, so
+its top 5 % is mostly the face's highest points); 95 % of its cells are measured (87 %
+on the near side, under the mount).
 """
 
 from __future__ import annotations
@@ -70,6 +93,8 @@ GROUND_DISTANCE_THRESHOLD_M = 0.05
 GROUND_RANSAC_ITERATIONS = 1000
 #: Points drawn per RANSAC hypothesis: three define a plane.
 GROUND_RANSAC_N = 3
+#: Least-squares refinements of the RANSAC inlier set, at most (it settles in 2-3).
+REFINE_ITERATIONS = 10
 #: A plane needs at least this share of the points as inliers to count as found.
 GROUND_MIN_INLIER_SHARE = 0.2
 
@@ -146,6 +171,16 @@ def rotation_onto_z(normal: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
+def _lsq_plane(q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares plane (unit normal n, offset d: n·x + d = 0) of (m, 3) points."""
+    centre = q.mean(axis=0)
+    _, s, vt = np.linalg.svd(q - centre, full_matrices=False)
+    if s[1] <= 1e-9 * max(s[0], 1e-300):
+        raise ValueError("points_sensor: no ground plane found: the inliers are collinear")
+    n = vt[2] / np.linalg.norm(vt[2])
+    return n, -float(n @ centre)
+
+
 def calibrate_ground(
     points_sensor: np.ndarray,
     *,
@@ -192,13 +227,18 @@ def calibrate_ground(
             f"distance_threshold_m={distance_threshold_m} of the best RANSAC plane, need at "
             f"least {GROUND_MIN_INLIER_SHARE:.0%}"
         )
-    q = p[idx]
-    centre = q.mean(axis=0)
-    _, s, vt = np.linalg.svd(q - centre, full_matrices=False)
-    if s[1] <= 1e-9 * max(s[0], 1e-300):
-        raise ValueError("points_sensor: no ground plane found: the inliers are collinear")
-    n = vt[2] / np.linalg.norm(vt[2])
-    d = -float(n @ centre)
+    # Refine: least-squares plane of the inliers, then the inliers of that plane, until
+    # the set stops changing. Open3D's RANSAC runs its iterations on several threads, so
+    # its pick can differ between runs; the refined set does not.
+    chosen = np.zeros(len(p), dtype=bool)
+    chosen[idx] = True
+    for _ in range(REFINE_ITERATIONS):
+        n, d = _lsq_plane(p[chosen])
+        again = np.abs(p @ n + d) <= distance_threshold_m
+        if np.array_equal(again, chosen) or again.sum() < 3:
+            break
+        chosen = again
+    idx = np.flatnonzero(chosen)
     if d < 0.0:  # orient toward the sensor (the origin): n·0 + d > 0
         n, d = -n, -d
     R = rotation_onto_z(n)
@@ -219,19 +259,26 @@ class HeightmapExtraction(NamedTuple):
     Attributes
     ----------
     heightmap:
-        The filled heightmap, cart frame, m (valid everywhere once any cell is measured).
+        The filled grain heightmap on :func:`interior_grid`, cart frame, m (valid
+        everywhere once any interior cell is measured; NaN/invalid before that).
     coverage:
-        Share in [0, 1] of cells with a measurement before filling.
+        Share in [0, 1] of the interior cells with a measurement before filling.
     measured:
-        (nx, ny) bool, True for cells with a measurement.
+        (nx, ny) bool on ``heightmap``'s grid, True for interior cells with a measurement.
     boundary:
-        (nx, ny) bool, True for the boundary ring.
+        (nx + 2, ny + 2) bool on ``edged``'s grid, True for the boundary ring (the cells
+        over the walls), False for the interior cells.
+    edged:
+        The seed's Fig. 3.8e picture on :func:`edged_grid`, cart frame, m: the interior
+        cells of ``heightmap`` plus the boundary ring, whose cells hold the edge (the rim)
+        and are NaN/invalid where nothing was measured (the ring is not filled).
     """
 
     heightmap: Heightmap
     coverage: float
     measured: np.ndarray
     boundary: np.ndarray
+    edged: Heightmap
 
 
 def interior_grid(cart: CartSpec, cell_m: float) -> Heightmap:
@@ -241,6 +288,22 @@ def interior_grid(cart: CartSpec, cell_m: float) -> Heightmap:
         raise ValueError(f"cell_m must be a positive length in m, got {cell_m!r}")
     shape = (max(1, round(cart.length_m / cell_m)), max(1, round(cart.width_m / cell_m)))
     return Heightmap.covering(cart.length_m, cart.width_m, shape)
+
+
+def edged_grid(cart: CartSpec, cell_m: float) -> Heightmap:
+    """An empty (nx + 2, ny + 2) grid: :func:`interior_grid` (cells [1:-1, 1:-1]) plus one
+    ring of cells of the same size just outside the interior, over the walls (the
+    seed's boundary grids). The ring starts at the walls' inner faces, so it lies on the
+    wall tops whatever ``cell_m``: a cell at least as wide as the wall
+    (``cart.wall_thickness_m``, 5 cm, against the default 8.5 cm cell) holds all of the
+    wall top and a strip outside it, below the rim; a narrower one holds only wall top."""
+    grid = interior_grid(cart, cell_m)
+    nx, ny = grid.shape
+    (ox, oy), (cx, cy) = grid.origin_xy_m, grid.cell_xy_m
+    shape = (nx + 2, ny + 2)
+    return Heightmap(
+        (ox - cx, oy - cy), (cx, cy), np.full(shape, np.nan, np.float32), np.zeros(shape, bool)
+    )
 
 
 def extract_heightmap(
@@ -263,10 +326,10 @@ def extract_heightmap(
     cart:
         The cart (interior length, width, rim height).
     cell_m:
-        Cell size, m (the grid is :func:`interior_grid`).
+        Cell size, m (the grids are :func:`interior_grid` and :func:`edged_grid`).
     boundary_top_share:
-        Share in (0, 1] of a boundary cell's highest points it averages; None treats
-        boundary cells like interior ones.
+        Share in (0, 1] of a ring cell's highest points it averages; None: ring cells
+        take their lowest cluster like interior ones (no edge rule).
     cluster_gap_m:
         A gap (m, > 0) in a cell's sorted z values that ends its lowest cluster.
     neighbour_radius_cells:
@@ -289,27 +352,28 @@ def extract_heightmap(
             f"neighbour_radius_cells must be a whole number >= 0, got {neighbour_radius_cells!r}"
         )
     grid = interior_grid(cart, cell_m)
-    nx, ny = grid.shape
-    (cx, cy), (L, W) = grid.cell_xy_m, (cart.length_m, cart.width_m)
+    edged = edged_grid(cart, cell_m)
+    mx, my = edged.shape
+    (cx, cy), (L, W) = edged.cell_xy_m, (cart.length_m, cart.width_m)
 
     p = p[np.all(np.isfinite(p), axis=1)]
     q = p @ T[:3, :3].T + T[:3, 3]
-    keep = (np.abs(q[:, 0]) <= 0.5 * L) & (np.abs(q[:, 1]) <= 0.5 * W)
+    # Crop to the interior and the ring over the walls (one cell beyond each inner face).
+    keep = (np.abs(q[:, 0]) <= 0.5 * L + cx) & (np.abs(q[:, 1]) <= 0.5 * W + cy)
     keep &= (q[:, 2] >= -CROP_BELOW_FLOOR_M) & (q[:, 2] <= cart.rim_z_m + CROP_ABOVE_RIM_M)
     q = q[keep]
-    ix = np.clip(np.floor((q[:, 0] + 0.5 * L) / cx).astype(np.int64), 0, nx - 1)
-    iy = np.clip(np.floor((q[:, 1] + 0.5 * W) / cy).astype(np.int64), 0, ny - 1)
-    cell = ix * ny + iy
+    ix = np.clip(np.floor((q[:, 0] + 0.5 * L + cx) / cx).astype(np.int64), 0, mx - 1)
+    iy = np.clip(np.floor((q[:, 1] + 0.5 * W + cy) / cy).astype(np.int64), 0, my - 1)
+    cell = ix * my + iy
     z = q[:, 2]
 
-    boundary = np.zeros((nx, ny), dtype=bool)
-    boundary[[0, -1], :] = True
-    boundary[:, [0, -1]] = True
-    z_flat = np.full(nx * ny, np.nan)
+    boundary = np.ones((mx, my), dtype=bool)
+    boundary[1:-1, 1:-1] = False
+    z_flat = np.full(mx * my, np.nan)
     if len(z):
         order = np.lexsort((z, cell))
         cell, z = cell[order], z[order]
-        counts = np.bincount(cell, minlength=nx * ny)
+        counts = np.bincount(cell, minlength=mx * my)
         start = np.concatenate(([0], np.cumsum(counts)[:-1]))
         rank = np.arange(len(z)) - start[cell]  # 0 = lowest in its cell
         # Lowest cluster: no gap wider than cluster_gap_m below the point in its cell.
@@ -321,26 +385,27 @@ def extract_heightmap(
         if boundary_top_share is not None:
             k = np.ceil(boundary_top_share * counts - 1e-9).astype(np.int64)
             top = rank >= counts[cell] - np.maximum(k[cell], 1)
-            on_ring = boundary.reshape(-1)[cell]
-            use = np.where(on_ring, top, use)
-        n_use = np.bincount(cell[use], minlength=nx * ny)
-        s_use = np.bincount(cell[use], weights=z[use], minlength=nx * ny)
+            use = np.where(boundary.reshape(-1)[cell], top, use)
+        n_use = np.bincount(cell[use], minlength=mx * my)
+        s_use = np.bincount(cell[use], weights=z[use], minlength=mx * my)
         has = n_use > 0
         z_flat[has] = s_use[has] / n_use[has]
-    z_cell = z_flat.reshape(nx, ny)
+    z_edged = z_flat.reshape(mx, my)
+    z_cell = z_edged[1:-1, 1:-1].copy()
     if neighbour_radius_cells > 0:
         from scipy.ndimage import minimum_filter
 
-        ring = boundary if boundary_top_share is not None else np.zeros_like(boundary)
-        low = np.where(np.isfinite(z_cell) & ~ring, z_cell, np.inf)
+        low = np.where(np.isfinite(z_cell), z_cell, np.inf)
         ref = minimum_filter(low, size=2 * int(neighbour_radius_cells) + 1, mode="nearest")
         with np.errstate(invalid="ignore"):
-            hidden = ~ring & np.isfinite(ref) & (z_cell > ref + cluster_gap_m)
+            hidden = np.isfinite(ref) & (z_cell > ref + cluster_gap_m)
         z_cell[hidden] = np.nan
     measured = np.isfinite(z_cell)
-    filled = _fill_holes(z_cell, measured, grid)
+    filled = _fill_holes(z_cell, measured, grid)  # interior cells only: the rim stays out
     heightmap = Heightmap(grid.origin_xy_m, grid.cell_xy_m, filled, np.isfinite(filled))
-    return HeightmapExtraction(heightmap, float(measured.mean()), measured, boundary)
+    z_edged[1:-1, 1:-1] = filled
+    edged = Heightmap(edged.origin_xy_m, edged.cell_xy_m, z_edged, np.isfinite(z_edged))
+    return HeightmapExtraction(heightmap, float(measured.mean()), measured, boundary, edged)
 
 
 def _fill_holes(z: np.ndarray, measured: np.ndarray, grid: Heightmap) -> np.ndarray:
@@ -407,8 +472,10 @@ def benchmark_heightmap(
 
     Returns
     -------
-    (heightmap, coverage): the filled heightmap (cart frame, m) and the share of cells
-    measured before filling.
+    (heightmap, coverage): the filled interior grain heightmap (``extract_heightmap(...)
+    .heightmap``, cart frame, m) and the share of interior cells measured before filling.
+    The boundary rule reaches only the ring of the edged heightmap, which is not returned
+    here (call :func:`extract_heightmap` for it).
     """
     from sensors.lidar import Lidar
 

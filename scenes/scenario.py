@@ -29,6 +29,7 @@ import yaml
 
 from scenes.fill_model import CELL_RANGE_M, GrainFillModel
 from scenes.heightmap import Heightmap
+from scenes.operation import ControllerSpec, PerceptionSpec
 from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec, bounds
 from scenes.unload import AugerPath
 from scenes.world import (
@@ -93,6 +94,8 @@ class Scenario:
     dust: DustSpec = field(default_factory=DustSpec)
     cameras: tuple[CameraSpec, ...] = ()
     lidars: tuple[LidarMountSpec, ...] = ()
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    perception: PerceptionSpec = field(default_factory=PerceptionSpec)
     source: str = ""
 
     def camera(self, name: str | None = None) -> CameraSpec:

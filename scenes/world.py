@@ -205,45 +205,63 @@ class Timeline:
         return (x, y, self.scenario.combine.boot_height_m)
 
     def _state(self, t_s: float, model: GrainFillModel) -> WorldState:
-        s = self.scenario
-        combine, cart, tractor = s.combine, s.cart, s.tractor
-        T_world_combine = translation((s.ground_speed_mps * t_s, 0.0, 0.0))
-        boot_combine = np.array(
-            [
-                combine.boot_forward_m,
-                combine.auger_reach_m,
-                cart.floor_height_m + combine.boot_height_m,
-            ]
-        )
-        boot_world = T_world_combine[:3, :3] @ boot_combine + T_world_combine[:3, 3]
         boot_cart = self._boot_cart(t_s)
-        cart_origin = boot_world - np.array(
-            [boot_cart[0], boot_cart[1], boot_world[2] - cart.floor_height_m]
+        flow = self.scenario.unload.flow_m3s(t_s)
+        return compose_world(
+            self.scenario, t_s, model.heightmap, boot_cart, flow, model.impact_point(boot_cart)
         )
-        T_world_cart = translation(cart_origin)
-        T_world_tractor = translation(
-            (cart_origin[0] + tractor.antenna_to_cart_centre_m, cart_origin[1], 0.0)
-        )
-        pivot_combine = np.array(
-            [combine.boot_forward_m, 0.5 * combine.width_m, 0.8 * combine.height_m]
-        )
-        pivot_world = T_world_combine[:3, :3] @ pivot_combine + T_world_combine[:3, 3]
-        flow = s.unload.flow_m3s(t_s)
-        return WorldState(
-            t_s=float(t_s),
-            cart=cart,
-            combine=combine,
-            tractor=tractor,
-            T_world_combine=T_world_combine,
-            T_world_tractor=T_world_tractor,
-            T_world_cart=T_world_cart,
-            auger_pivot_world_m=pivot_world,
-            boot_world_m=boot_world,
-            grain=model.heightmap,
-            flow_m3s=flow,
-            exit_velocity_cart_mps=np.array(combine.exit_velocity_cart_mps()),
-            impact_xy_m=model.impact_point(boot_cart),
-            lighting=s.lighting,
-            dust=s.dust,
-            seed=s.seed,
-        )
+
+
+def compose_world(
+    scenario: Scenario,
+    t_s: float,
+    grain: Heightmap,
+    boot_cart_m: tuple[float, float, float],
+    flow_m3s: float,
+    impact_xy_m: tuple[float, float],
+) -> WorldState:
+    """The world of ``scenario`` at ``t_s`` with the auger boot at ``boot_cart_m`` (cart
+    frame, m; z above the lowest floor point): the combine drives at the scenario's ground
+    speed, the cart is placed under the boot, the tractor ahead of the cart. ``grain``: the
+    surface (cart frame); ``flow_m3s``: the auger's flow (0 = off); ``impact_xy_m``: where
+    the stream lands (cart frame, m)."""
+    s = scenario
+    combine, cart, tractor = s.combine, s.cart, s.tractor
+    T_world_combine = translation((s.ground_speed_mps * t_s, 0.0, 0.0))
+    boot_combine = np.array(
+        [
+            combine.boot_forward_m,
+            combine.auger_reach_m,
+            cart.floor_height_m + combine.boot_height_m,
+        ]
+    )
+    boot_world = T_world_combine[:3, :3] @ boot_combine + T_world_combine[:3, 3]
+    cart_origin = boot_world - np.array(
+        [boot_cart_m[0], boot_cart_m[1], boot_world[2] - cart.floor_height_m]
+    )
+    T_world_cart = translation(cart_origin)
+    T_world_tractor = translation(
+        (cart_origin[0] + tractor.antenna_to_cart_centre_m, cart_origin[1], 0.0)
+    )
+    pivot_combine = np.array(
+        [combine.boot_forward_m, 0.5 * combine.width_m, 0.8 * combine.height_m]
+    )
+    pivot_world = T_world_combine[:3, :3] @ pivot_combine + T_world_combine[:3, 3]
+    return WorldState(
+        t_s=float(t_s),
+        cart=cart,
+        combine=combine,
+        tractor=tractor,
+        T_world_combine=T_world_combine,
+        T_world_tractor=T_world_tractor,
+        T_world_cart=T_world_cart,
+        auger_pivot_world_m=pivot_world,
+        boot_world_m=boot_world,
+        grain=grain,
+        flow_m3s=float(flow_m3s),
+        exit_velocity_cart_mps=np.array(combine.exit_velocity_cart_mps()),
+        impact_xy_m=impact_xy_m,
+        lighting=s.lighting,
+        dust=s.dust,
+        seed=s.seed,
+    )

@@ -2,9 +2,10 @@
 the true heightmap on the renderer.
 
 Synthetic clouds are built in the cart (or ground) frame and moved into a tilted sensor
-frame, so every step — transform, crop, binning, cluster and boundary rules, filling —
-is exercised. The renderer cases scan the default scenario's cart-mounted OS0-64
-("benchmark" LiDAR) with 3 cm range noise and tarp bows in the scene.
+frame, so every step — transform, crop, binning, the cluster rule inside and the boundary
+rule on the ring of cells over the walls, filling — is exercised. The renderer cases scan
+the default scenario's cart-mounted OS0-64 ("benchmark" LiDAR) with 3 cm range noise and
+tarp bows in the scene.
 """
 
 from __future__ import annotations
@@ -149,21 +150,34 @@ CELL_M = 0.2
 SURFACE_M = 0.6
 SIGMA_M = 0.02
 PER_CELL = 30
+#: Noisy points on each boundary (ring) cell's share of the wall tops.
+RIM_PER_CELL = 40
 
 
 def _to_sensor(points_cart: np.ndarray) -> np.ndarray:
     return _apply(np.linalg.inv(T_CART_SENSOR), points_cart)
 
 
-def _flat_cart_cloud(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cart-frame points: a flat surface at SURFACE_M (noise SIGMA_M, PER_CELL per cell),
-    tarp-like points 0.3 m above the rim over a third of the interior cells, the far (+y)
-    wall from the surface to the rim (1 µm inside its inner face, so that rounding in
-    the sensor round trip keeps it in the crop), and clutter outside
-    the crop. Returns (points, tarp cells mask, far-wall z values)."""
-    grid = interior_grid(BOX, CELL_M)
+def _walled_cart_cloud(
+    rng: np.random.Generator, cell_m: float = CELL_M
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cart-frame points of BOX with walls ``BOX.wall_thickness_m`` thick:
+
+    - a flat surface at SURFACE_M (noise SIGMA_M, PER_CELL per interior cell);
+    - tarp-like points 0.3 m above the rim over a third of the interior cells not next
+      to a wall;
+    - the wall tops at the rim (noise SIGMA_M), RIM_PER_CELL on the part of each ring cell
+      over them (all of a ring cell when ``cell_m`` < the wall thickness);
+    - the far (+y) wall's inner face from the surface to the rim (1 µm outside the
+      interior, so that rounding in the sensor round trip keeps it there) and its outer
+      face from 0 to 0.1 m below the rim;
+    - clutter outside the crop (ground below it, points beyond the front ring).
+
+    Returns (points, tarp cells mask on the interior grid)."""
+    grid = interior_grid(BOX, cell_m)
     nx, ny = grid.shape
     (cx, cy), (x0, y0) = grid.cell_xy_m, grid.origin_xy_m
+    half_l, half_w, wall = 0.5 * BOX.length_m, 0.5 * BOX.width_m, BOX.wall_thickness_m
     parts = []
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     for dx, dy in rng.uniform(-0.49, 0.49, (PER_CELL, 2)):
@@ -176,54 +190,113 @@ def _flat_cart_cloud(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, 
         d = rng.uniform(-0.49, 0.49, (len(ti), 2))
         z = BOX.rim_z_m + 0.3 + 0.01 * rng.standard_normal(len(ti))
         parts.append(np.column_stack([x0 + (ti + d[:, 0]) * cx, y0 + (tj + d[:, 1]) * cy, z]))
+    # Wall tops: each ring cell's rectangle clipped to the walls' outer outline.
+    for ei in range(nx + 2):
+        for ej in range(ny + 2):
+            if 0 < ei < nx + 1 and 0 < ej < ny + 1:
+                continue
+            xa, ya = -half_l + (ei - 1) * cx, -half_w + (ej - 1) * cy
+            lo = np.maximum([xa, ya], [-half_l - wall, -half_w - wall])
+            hi = np.minimum([xa + cx, ya + cy], [half_l + wall, half_w + wall])
+            xy = rng.uniform(lo, hi, (RIM_PER_CELL, 2))
+            z = BOX.rim_z_m + SIGMA_M * rng.standard_normal(RIM_PER_CELL)
+            parts.append(np.column_stack([xy, z]))
     wall_z = np.linspace(SURFACE_M, BOX.rim_z_m, 21)
-    for ii in range(1, nx - 1):
+    outer_z = np.linspace(0.0, BOX.rim_z_m - 0.1, 15)
+    for ii in range(nx):
         for xf in (-0.25, 0.25):
-            x = np.full_like(wall_z, x0 + (ii + xf) * cx)
-            parts.append(
-                np.column_stack([x, np.full_like(wall_z, 0.5 * BOX.width_m - 1e-6), wall_z])
-            )
+            x = x0 + (ii + xf) * cx
+            for y, zs in ((half_w + 1e-6, wall_z), (half_w + wall + 1e-6, outer_z)):
+                parts.append(np.column_stack([np.full_like(zs, x), np.full_like(zs, y), zs]))
     parts.append(rng.uniform([-8, -6, -1], [8, 6, 0], (2000, 3)) + np.array([0, 0, -0.3]))  # ground
-    parts.append(rng.uniform([2.2, -1, 0], [3, 1, 2], (500, 3)))  # beyond the front wall
-    return np.concatenate(parts), tarp, wall_z
+    beyond = half_l + max(cx, wall) + 0.05
+    parts.append(rng.uniform([beyond, -1, 0], [beyond + 1, 1, 2], (500, 3)))  # past the ring
+    return np.concatenate(parts), tarp
 
 
-def test_flat_surface_with_tarps_and_a_wall() -> None:
-    points, tarp, wall_z = _flat_cart_cloud(np.random.default_rng(11))
-    out = extract_heightmap(_to_sensor(points), T_CART_SENSOR, BOX, CELL_M)
-    hm = out.heightmap
-    assert hm.shape == (20, 10)
+@pytest.mark.parametrize("cell_m", [CELL_M, 0.04])
+def test_ring_reads_the_wall_tops_and_the_interior_the_surface(cell_m: float) -> None:
+    """The seed's boundary grids are the ring of cells over the walls: they read the wall
+    top (the rim) within the noise, whether a cell is wider than the 5 cm wall (0.2 m:
+    the ring also holds the far wall's faces, below the rim) or narrower (4 cm: the ring
+    lies on the wall top). Every interior cell — those next to the far wall too — reads
+    the surface, tarps dropped out."""
+    points, tarp = _walled_cart_cloud(np.random.default_rng(11), cell_m)
+    out = extract_heightmap(_to_sensor(points), T_CART_SENSOR, BOX, cell_m)
+    hm, edged = out.heightmap, out.edged
+    nx, ny = round(BOX.length_m / cell_m), round(BOX.width_m / cell_m)
+    assert hm.shape == (nx, ny)
+    assert edged.shape == out.boundary.shape == (nx + 2, ny + 2)
+    assert np.allclose(
+        edged.extent_m(),
+        (-2.0 - cell_m, 2.0 + cell_m, -1.0 - cell_m, 1.0 + cell_m),
+        atol=1e-12,
+    )
+    assert not out.boundary[1:-1, 1:-1].any()
+    assert out.boundary.sum() == 2 * (nx + ny) + 4
     assert out.coverage == 1.0
     assert out.measured.all()
     assert hm.valid.all()
-    z = hm.z.astype(np.float64)
-    interior = ~out.boundary
+    assert edged.valid.all()
+    assert np.array_equal(edged.z[1:-1, 1:-1], hm.z)
     # Interior cells: the mean of PER_CELL noisy surface points, tarps dropped out.
+    z = hm.z.astype(np.float64)
     bound = 5.0 * SIGMA_M / math.sqrt(PER_CELL)
-    assert np.max(np.abs(z[interior] - SURFACE_M)) < bound
-    assert np.max(np.abs(z[tarp] - SURFACE_M)) < bound
+    assert np.max(np.abs(z - SURFACE_M)) < bound
+    assert np.max(np.abs(z[:, -1] - SURFACE_M)) < bound  # next to the far wall
     assert tarp.sum() > 20
-    # Far-wall cells (not the corners): 30 surface + 42 wall points, top 5 % = 4 points =
-    # the top two wall heights of the two wall columns in the cell.
-    expected = 0.5 * (wall_z[-1] + wall_z[-2])
-    assert np.max(np.abs(z[1:-1, -1] - expected)) < 1e-5
-    # Other boundary cells have only the surface: their top 5 % (2 of 30) lie a few σ up.
-    others = out.boundary.copy()
-    others[1:-1, -1] = False
-    assert np.all(z[others] > SURFACE_M)
-    assert np.all(z[others] < SURFACE_M + 4 * SIGMA_M)
-    # Thesis rule off: boundary cells take their lowest cluster (the wall is one cluster
-    # with the surface, so the far wall still pulls up; the near ones do not).
+    # Ring cells: the mean of their highest 5 %, all on the noisy rim top (RIM_PER_CELL
+    # of them against 42 inner-face points at most the rim and 30 outer-face points), so
+    # a few σ above it: about 2 σ (the mean of the top 2 to 6 of 40 normal draws), < 4 σ
+    # in every one of the ~300 ring cells of the 4 cm grid.
+    ring = edged.z[out.boundary].astype(np.float64)
+    assert np.all(ring > BOX.rim_z_m)
+    assert np.all(ring < BOX.rim_z_m + 4.0 * SIGMA_M)
+    # No edge rule: ring cells take their lowest cluster, and the interior is unchanged.
     flat = extract_heightmap(
-        _to_sensor(points), T_CART_SENSOR, BOX, CELL_M, boundary_top_share=None
-    ).heightmap
-    assert np.max(np.abs(flat.z[others] - SURFACE_M)) < bound
+        _to_sensor(points), T_CART_SENSOR, BOX, cell_m, boundary_top_share=None
+    )
+    assert np.array_equal(flat.heightmap.z, hm.z)
+    assert np.array_equal(flat.measured, out.measured)
+    # The far wall's faces below the rim form one cluster with its top when the ring
+    # holds them (0.2 m cells), pulling the lowest-cluster mean far below the rim.
+    far = flat.edged.z[1:-1, -1].astype(np.float64)
+    if cell_m > BOX.wall_thickness_m:
+        assert np.all(far < BOX.rim_z_m - 0.2)
+    else:
+        assert np.all(far < BOX.rim_z_m)  # inner face only, above the surface
+        assert np.all(far > SURFACE_M)
+
+
+def test_holes_next_to_a_wall_are_filled_from_the_interior_only() -> None:
+    """Interior cells next to the far wall and in a corner lose their points: they are
+    filled from the measured interior cells (the surface), not from the ring's rim 0.9 m
+    above it, and the ring over them still reads the rim."""
+    points, _ = _walled_cart_cloud(np.random.default_rng(5))
+    grid = interior_grid(BOX, CELL_M)
+    x, y = grid.cell_centres()
+    holes = np.zeros(grid.shape, dtype=bool)
+    holes[4:9, -1] = True
+    holes[12:16, -2:] = True
+    holes[:2, :2] = True
+    drop = np.zeros(len(points), dtype=bool)
+    for i, j in zip(*np.nonzero(holes), strict=True):
+        drop |= (np.abs(points[:, 0] - x[i]) < 0.5 * CELL_M) & (
+            np.abs(points[:, 1] - y[j]) < 0.5 * CELL_M
+        )
+    out = extract_heightmap(_to_sensor(points[~drop]), T_CART_SENSOR, BOX, CELL_M)
+    assert np.array_equal(out.measured, ~holes)
+    assert out.coverage == pytest.approx(1.0 - holes.mean())
+    assert out.heightmap.valid.all()
+    bound = 5.0 * SIGMA_M / math.sqrt(PER_CELL)
+    assert np.max(np.abs(out.heightmap.z[holes] - SURFACE_M)) < bound
+    assert np.all(np.abs(out.edged.z[5:10, -1] - BOX.rim_z_m) < 4.0 * SIGMA_M)
 
 
 def test_a_cell_that_saw_only_a_bow_is_refilled() -> None:
     """Points only at rim + 0.3 m in a cell (the grain under the bow hidden): its lowest
     cluster is the bow; the neighbourhood check drops it and the fill restores the level."""
-    points, _, _ = _flat_cart_cloud(np.random.default_rng(2))
+    points, _ = _walled_cart_cloud(np.random.default_rng(2))
     grid = interior_grid(BOX, CELL_M)
     x, y = grid.cell_centres()
     hidden = [(5, 4), (5, 5), (6, 4), (6, 5), (12, 2)]
@@ -254,7 +327,8 @@ def test_a_cell_that_saw_only_a_bow_is_refilled() -> None:
 def test_holes_in_a_linear_surface_are_filled_exactly() -> None:
     """z = 0.5 + 0.05 x + 0.1 y, noise-free, four points symmetric about each cell centre
     (so the cell mean is the centre value); holes inside the measured hull come back from
-    the linear interpolation exactly, in float32."""
+    the linear interpolation exactly, in float32. No point lies over the walls, so the
+    ring is unmeasured: invalid, and left unfilled."""
     grid = interior_grid(BOX, CELL_M)
     x, y = grid.cell_centres()
     X, Y = np.meshgrid(x, y, indexing="ij")
@@ -267,27 +341,34 @@ def test_holes_in_a_linear_surface_are_filled_exactly() -> None:
         px = X[~holes] + sx * 0.3 * CELL_M
         py = Y[~holes] + sy * 0.3 * CELL_M
         pts.append(np.column_stack([px, py, 0.5 + 0.05 * px + 0.1 * py]))
-    out = extract_heightmap(
-        _to_sensor(np.concatenate(pts)), T_CART_SENSOR, BOX, CELL_M, boundary_top_share=None
-    )
+    out = extract_heightmap(_to_sensor(np.concatenate(pts)), T_CART_SENSOR, BOX, CELL_M)
     assert np.array_equal(out.measured, ~holes)
     assert out.coverage == pytest.approx(1.0 - holes.mean())
     assert out.heightmap.valid.all()
     truth = 0.5 + 0.05 * X + 0.1 * Y
     assert np.max(np.abs(out.heightmap.z - truth)) < 2e-6
+    assert not out.edged.valid[out.boundary].any()
+    assert np.all(np.isnan(out.edged.z[out.boundary]))
+    assert np.array_equal(out.edged.z[1:-1, 1:-1], out.heightmap.z)
 
 
 def test_extremes_and_argument_errors() -> None:
     empty = extract_heightmap(np.zeros((0, 3)), T_CART_SENSOR, BOX, CELL_M)
     assert empty.coverage == 0.0
     assert not empty.heightmap.valid.any()
+    assert not empty.edged.valid.any()
     one = _to_sensor(np.array([[0.1, 0.1, 0.7], [np.nan, 0.0, 0.0]]))
     single = extract_heightmap(one, T_CART_SENSOR, BOX, CELL_M)
     assert single.heightmap.valid.all()
     assert np.allclose(single.heightmap.z, 0.7)  # nearest everywhere
-    # Crop: a point above rim + 1.5 m or outside the walls is dropped.
-    far = _to_sensor(np.array([[0.1, 0.1, BOX.rim_z_m + 1.6], [2.1, 0.0, 0.5]]))
-    assert extract_heightmap(far, T_CART_SENSOR, BOX, CELL_M).coverage == 0.0
+    # Crop: a point above rim + 1.5 m or beyond the ring (one cell past the front wall's
+    # inner face) is dropped; one over the front wall lands in its ring cell only.
+    far = np.array([[0.1, 0.1, BOX.rim_z_m + 1.6], [2.1, 0.1, 0.5], [2.3, 0.3, 0.5]])
+    ringed = extract_heightmap(_to_sensor(far), T_CART_SENSOR, BOX, CELL_M)
+    assert ringed.coverage == 0.0
+    assert not ringed.heightmap.valid.any()
+    assert np.array_equal(np.argwhere(ringed.edged.valid), [[21, 6]])
+    assert ringed.edged.z[21, 6] == pytest.approx(0.5, abs=1e-6)
     with pytest.raises(ValueError, match="points_sensor"):
         extract_heightmap(np.zeros((4, 2)), T_CART_SENSOR, BOX)
     with pytest.raises(ValueError, match="T_cart_sensor"):
@@ -346,13 +427,10 @@ def _errors(world, hm) -> np.ndarray:
 @pytest.mark.parametrize("case", ["half_full", "unloading"])
 def test_benchmark_heightmap_meets_the_mae_target(case: str, request) -> None:
     """MAE <= 3 cm against the true heightmap at 100 % coverage after filling, with the
-    tarp bows in view. Boundary cells here take their lowest cluster
-    (``boundary_top_share=None``): the seed's top-5 % rule reports the edge (rim) height,
-    which a grain fill model's edge cells do not hold (next test)."""
+    tarp bows in view and the seed's boundary rule (the default; measured 1.06 cm and
+    2.25 cm, module docstring)."""
     world, mount, scene = request.getfixturevalue(case)
-    hm, coverage = benchmark_heightmap(
-        world, mount, rng=np.random.default_rng(0), scene=scene, boundary_top_share=None
-    )
+    hm, coverage = benchmark_heightmap(world, mount, rng=np.random.default_rng(0), scene=scene)
     assert hm.shape == (100, 41)
     assert hm.valid.all()  # 100 % after filling
     assert 0.6 < coverage < 1.0  # the OS0-64's rings leave holes at 8.5 cm (and the bows)
@@ -370,49 +448,105 @@ def heaped(tmp_path_factory: pytest.TempPathFactory):
     return _world(tmp_path_factory, "extends: default\ncart: {tarp_bows: 4}\n", 300.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="MAE target NOT met (measured 5.4 cm, seeds 0 and 1): the seed's top-5 % rule puts "
-    "the rim (1.85 m) in the boundary cells that see the far and end walls, 0.95 m above "
-    "the grain the true heightmap holds there; interior cells alone: 1.4 cm",
-)
-def test_seed_boundary_rule_meets_the_mae_target_over_all_cells(half_full) -> None:
+@pytest.fixture(scope="module")
+def empty(tmp_path_factory: pytest.TempPathFactory):
+    """The Parker 1348 empty (its hopper floor bare), four tarp bows, auger off."""
+    return _world(
+        tmp_path_factory,
+        "extends: default\nduration_s: 10.0\nunload: {start_s: 100.0}\n"
+        "initial_fill: {kind: empty}\ncart: {tarp_bows: 4}\n",
+        0.0,
+    )
+
+
+def _scan(world, mount, scene, seed: int):
+    """The benchmark LiDAR's cloud as :func:`benchmark_heightmap` takes it: (points_sensor,
+    T_cart_sensor)."""
+    from sensors.lidar import Lidar
+
+    lidar = Lidar.from_mount_spec(mount)
+    cloud = lidar.scan(world, rng=np.random.default_rng(seed), scene=scene)
+    T_cart_sensor = np.linalg.inv(world.T_world_cart) @ lidar.pose(world)
+    return cloud.xyz[cloud.valid], T_cart_sensor
+
+
+def _ring_sides(edged) -> dict[str, np.ndarray]:
+    """The ring cells of an edged grid along each wall (corners left out), float64 m."""
+    z = edged.z.astype(np.float64)
+    return {"rear": z[0, 1:-1], "front": z[-1, 1:-1], "near": z[1:-1, 0], "far": z[1:-1, -1]}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_seed_boundary_rule_meets_the_mae_target_over_all_cells(half_full, seed: int) -> None:
+    """The seed's top-5 % rule works on the ring over the walls, so it leaves the interior
+    (every cell of the heightmap) to the lowest-cluster rule: the heightmap is the same
+    with the rule off, and meets the target over all its cells."""
     world, mount, scene = half_full
-    hm, _ = benchmark_heightmap(world, mount, rng=np.random.default_rng(0), scene=scene)
-    assert float(np.mean(np.abs(_errors(world, hm)))) <= MAE_TARGET_M
+    points, T_cart_sensor = _scan(world, mount, scene, seed)
+    out = extract_heightmap(points, T_cart_sensor, world.cart)
+    off = extract_heightmap(points, T_cart_sensor, world.cart, boundary_top_share=None)
+    assert np.array_equal(out.heightmap.z, off.heightmap.z)
+    mae = float(np.mean(np.abs(_errors(world, out.heightmap))))
+    assert mae <= MAE_TARGET_M, f"seed {seed}: MAE {mae * 100:.2f} cm"
+    # The rule is what puts the rim in the ring: off, the far ring reads the wall's face.
+    rim = world.cart.rim_z_m
+    assert np.nanmedian(_ring_sides(out.edged)["far"]) > rim - 0.1
+    assert np.nanmedian(_ring_sides(off.edged)["far"]) < rim - 0.3
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="MAE target NOT met (measured 4.8 cm, boundary_top_share=None): heaped above the "
-    "rim, the pile hides its own far side and the auger tube hides a strip from the one "
-    "LiDAR; the filled holes (half the cells) take the visible, higher slopes' heights",
+    reason="MAE target NOT met (measured 4.78 cm, seeds 0 and 1, either boundary rule: the "
+    "ring does not touch the interior): heaped above the rim, the pile hides its own far "
+    "side and the auger tube hides a strip from the one LiDAR; the filled holes (half the "
+    "cells, 51 % measured) take the visible, higher slopes' heights",
 )
 def test_benchmark_heightmap_on_a_heaped_cart(heaped) -> None:
     world, mount, scene = heaped
-    hm, _ = benchmark_heightmap(
-        world, mount, rng=np.random.default_rng(0), scene=scene, boundary_top_share=None
-    )
+    hm, _ = benchmark_heightmap(world, mount, rng=np.random.default_rng(0), scene=scene)
     assert float(np.mean(np.abs(_errors(world, hm)))) <= MAE_TARGET_M
 
 
-def test_seed_boundary_rule_reads_the_rim_on_the_visible_walls(half_full) -> None:
-    """With the seed's rule (default, top 5 %), the far wall's boundary cells read the rim
-    — the edge of Fig. 3.8e — while the interior cells still meet the MAE target; the
-    near wall, seen edge-on from above it, shows no wall and reads the grain."""
+def test_seed_boundary_rule_reads_the_rim_on_the_walls(half_full) -> None:
+    """The edged heightmap's ring reads the rim over all four walls — the edge of Fig.
+    3.8e, within the OS0-64's sampling (measured medians 2-6 cm off the rim: its 1.4°
+    rings strike the far wall ~8 cm apart in height, and few rays hit the 5 cm wall top)
+    — while the interior cells next to the walls read the grain 0.95 m below it (measured
+    medians 1-6 cm off, highest at the far wall, whose face the 3 cm range noise scatters
+    into them as one cluster with the grain) and the whole heightmap meets the target."""
     world, mount, scene = half_full
-    hm, _ = benchmark_heightmap(world, mount, rng=np.random.default_rng(0), scene=scene)
-    err = _errors(world, hm)
-    interior = np.ones(hm.shape, dtype=bool)
-    interior[[0, -1], :] = interior[:, [0, -1]] = False
-    # Interior cells next to the ring get interpolated toward the rim; two cells in, none.
-    inner = np.zeros(hm.shape, dtype=bool)
-    inner[2:-2, 2:-2] = True
-    assert float(np.mean(np.abs(err[inner]))) <= MAE_TARGET_M
+    points, T_cart_sensor = _scan(world, mount, scene, 0)
+    out = extract_heightmap(points, T_cart_sensor, world.cart)
     rim = world.cart.rim_z_m
-    assert np.median(np.abs(hm.z[:, -1] - rim)) < 0.1
-    assert np.median(np.abs(err[1:-1, 0])) < MAE_TARGET_M
-    assert float(np.mean(np.abs(err[interior]))) < float(np.mean(np.abs(err)))
+    for side, z in _ring_sides(out.edged).items():
+        assert np.isfinite(z).mean() > 0.8, side  # the near side under the mount: 87 %
+        assert abs(np.nanmedian(z) - rim) < 0.1, f"{side}: {np.nanmedian(z) - rim:+.3f} m"
+    err = _errors(world, out.heightmap)
+    for side, e in {"rear": err[0], "front": err[-1], "near": err[:, 0], "far": err[:, -1]}.items():
+        assert np.median(np.abs(e)) < 0.1, f"{side}: {np.median(np.abs(e)):.3f} m"
+    assert float(np.mean(np.abs(err))) <= MAE_TARGET_M
+
+
+def test_edged_heightmap_of_an_empty_cart_shows_its_edge(empty) -> None:
+    """Seed Fig. 3.8e: the processed heightmap of an empty cart reads the rim on the ring
+    over the walls and the (hopper) floor inside, within the MAE target (measured 1.54 cm;
+    the floor's slopes and the bows' shadows, filled)."""
+    world, mount, scene = empty
+    points, T_cart_sensor = _scan(world, mount, scene, 0)
+    out = extract_heightmap(points, T_cart_sensor, world.cart)
+    assert out.edged.shape == (102, 43)
+    assert np.array_equal(out.edged.z[1:-1, 1:-1], out.heightmap.z)
+    rim = world.cart.rim_z_m
+    for side, z in _ring_sides(out.edged).items():
+        assert np.isfinite(z).mean() > 0.8, side
+        assert abs(np.nanmedian(z) - rim) < 0.1, f"{side}: {np.nanmedian(z) - rim:+.3f} m"
+    # Inside: the floor itself (CartSpec.floor_z at the cell centres), 1.5 m below the rim
+    # and more.
+    floor = world.cart.floor_z(*np.meshgrid(*out.heightmap.cell_centres(), indexing="ij"))
+    assert float(np.max(floor)) < rim - 1.4
+    mae = float(np.mean(np.abs(out.heightmap.z - floor)))
+    assert mae <= MAE_TARGET_M, f"MAE {mae * 100:.2f} cm against the floor"
+    assert float(np.mean(np.abs(_errors(world, out.heightmap)))) <= MAE_TARGET_M
 
 
 def test_benchmark_heightmap_is_deterministic(half_full) -> None:
