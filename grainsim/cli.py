@@ -15,7 +15,11 @@ from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 
 #: Modules that add a command each: ``add_parser(subparsers)`` registers it and sets
 #: ``func`` (imported when the parser is built; heavy imports stay inside the commands).
-COMMAND_MODULES: tuple[str, ...] = ("grainsim.evaluate_job",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "grainsim.evaluate_job",
+    "grainsim.dataset_job",
+    "grainsim.loop_job",
+)
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

@@ -157,6 +157,13 @@ class IPMOutput:
     # -- construction from / conversion to the cart frame ---------------------------------
 
     @classmethod
+    def not_ready(cls, timestamp_s: float) -> IPMOutput:
+        """A ``not_ready`` message with nothing seen."""
+        return cls(
+            np.full(IPM_GRID_SHAPE, np.nan, dtype=np.float32), None, "not_ready", timestamp_s
+        )
+
+    @classmethod
     def from_heightmap(
         cls,
         heightmap_cart_frame: Heightmap,

@@ -22,6 +22,7 @@ from scenes.machine_sync import (
     commanded_location_estimate,
     step_response,
 )
+from scenes.operation import PERCEPTION_SOURCES, ControllerSpec, PerceptionSpec
 from scenes.scenario import (
     FillSettings,
     InitialFill,
@@ -40,10 +41,12 @@ from scenes.world import (
     MountSpec,
     Timeline,
     WorldState,
+    compose_world,
 )
 
 __all__ = [
     "IPM_GRID_SHAPE",
+    "PERCEPTION_SOURCES",
     "PLANT_COEFFICIENTS",
     "PLANT_NAMES",
     "AntennaState",
@@ -51,6 +54,7 @@ __all__ = [
     "CameraSpec",
     "CartSpec",
     "CombineSpec",
+    "ControllerSpec",
     "DustSpec",
     "ExposureSpec",
     "FillSettings",
@@ -72,6 +76,7 @@ __all__ = [
     "MachineSyncParams",
     "MountSpec",
     "NoiseSpec",
+    "PerceptionSpec",
     "PourResult",
     "RainSpec",
     "Scenario",
@@ -82,6 +87,7 @@ __all__ = [
     "WorldState",
     "boot_in_tractor_frame",
     "commanded_location_estimate",
+    "compose_world",
     "extrapolate_fix",
     "load_scenario",
     "preset_names",

@@ -23,7 +23,10 @@ class ControllerSpec:
     minus this. ``metric``: row fullness by ``mean`` height (Eq. 4.1) or ``edge`` height
     (Eq. 5.6-5.7). ``rows``: number of rows, or 0 to use ``row_length_m``.
     ``movement``: ``open_loop`` nudge handler or ``closed_loop`` H∞ (section 4.1.2).
-    ``machine_sync``: the plant variant (scenes.machine_sync). ``start_x_m``: the boot's
+    ``machine_sync``: the plant variant (scenes.machine_sync). ``travel_tolerance_rows``:
+    the auger is off while the boot is farther than this many rows from the desired row
+    (seed 5.2.3, scenario C: it is switched on once the boot has arrived); 0 = never off
+    for travel. ``start_x_m``: the boot's
     cart-frame x when the loop starts; NaN = the scenario's first unload waypoint.
     """
 
@@ -37,6 +40,7 @@ class ControllerSpec:
     machine_sync: Literal["ivt3", "pst1", "pst2"] = "ivt3"
     edge_margin_m: float = field(default=0.3, metadata=bounds(0.0, 15.0, unit="m"))
     perception_timeout_s: float = field(default=5.0, metadata=bounds(0.0, 3600.0, unit="s"))
+    travel_tolerance_rows: float = field(default=1.0, metadata=bounds(0.0, 32.0))
     start_x_m: float = math.nan
 
     def __post_init__(self) -> None:

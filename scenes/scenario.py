@@ -360,7 +360,9 @@ def _build(cls: type, raw: Any, prefix: str, merged: _Merged) -> Any:
     if not isinstance(raw, Mapping):
         _fail(merged, where, raw, f"expected a mapping of {cls.__name__} fields")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    fields = {
+        f.name: f for f in dataclasses.fields(cls) if cls is not Scenario or f.name != "source"
+    }
     for key in raw:
         if key not in fields:
             hint = difflib.get_close_matches(str(key), list(fields), n=1)

@@ -63,7 +63,9 @@ def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(
     status = main(["evaluate-frames", "default", "--out", str(out), "--conditions", "noon"])
     assert status == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "noon" in err[0] and "day_auger_off" in err[0]
+    assert len(err) == 1
+    assert "noon" in err[0]
+    assert "day_auger_off" in err[0]
     assert not out.exists()
 
 
@@ -95,7 +97,8 @@ def test_summary_means_over_active_frames_and_counts_confidently_wrong() -> None
     ]
     s = summarise(rows, lidar)
     night = s["ipm"]["night"]
-    assert night["frames"] == 3 and night["active_frames"] == 2
+    assert night["frames"] == 3
+    assert night["active_frames"] == 2
     assert night["not_ready_rate"] == pytest.approx(1 / 3)
     assert night["mae_m"] == pytest.approx(0.11)
     assert night["coverage"] == pytest.approx(0.5)

@@ -326,9 +326,7 @@ def test_prism_points_equal_the_numpy_back_projection() -> None:
     z = fB / disp[v, u].astype(np.float64)
     cam = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1)
     p = cam @ T[:3, :3].T + T[:3, 3]
-    inside = (
-        (p[:, 0] >= box[0]) & (p[:, 0] <= box[1]) & (p[:, 1] >= box[2]) & (p[:, 1] <= box[3])
-    )
+    inside = (p[:, 0] >= box[0]) & (p[:, 0] <= box[1]) & (p[:, 1] >= box[2]) & (p[:, 1] <= box[3])
     inside &= (p[:, 2] >= box[4]) & (p[:, 2] <= box[5])
     assert 0 < inside.sum() < len(p)
     np.testing.assert_allclose(got, p[inside], rtol=0, atol=1e-12)
@@ -371,9 +369,12 @@ def test_impact_cell_from_the_vehicle_state_matches_the_truth(unloading) -> None
     out = StereoIPM().process(left, right, rig, world.T_world_cart, world.cart, 0.0, stream=stream)
     assert out.impact_cell == impact_cell_of(world.impact_xy_m, world.cart)
     off = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, False)
-    assert StereoIPM().process(
-        left, right, rig, world.T_world_cart, world.cart, 0.0, stream=off
-    ).impact_cell is None
+    assert (
+        StereoIPM()
+        .process(left, right, rig, world.T_world_cart, world.cart, 0.0, stream=off)
+        .impact_cell
+        is None
+    )
 
 
 def test_empty_cart_is_not_ready() -> None:

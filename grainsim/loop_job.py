@@ -1,0 +1,154 @@
+"""``grainsim loop``: the closed unloading loop with a chosen perception
+(:func:`ipm_eval.loop.run_loop`), written out with its figures and, if asked, a rerun
+recording."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from grainsim.errors import UsageError
+from scenes import Scenario, ScenarioError, load_scenario
+
+
+def prepare(
+    scenario: Scenario,
+    perception: str | None,
+    duration_s: float | None = None,
+    resolution: tuple[int, int] | None = None,
+) -> tuple[Scenario, str]:
+    """Check the arguments against the scenario before anything runs; returns the
+    scenario with the overrides applied and the perception source."""
+    from ipm_eval.perception import PerceptionError, make_perception
+    from scenes.operation import PerceptionSpec
+
+    source = scenario.perception.source if perception is None else perception
+    try:
+        PerceptionSpec(source=source)
+    except ValueError as exc:
+        raise UsageError(f"--perception {source!r}: {exc}") from None
+    try:
+        ipm = make_perception(source, scenario)
+    except PerceptionError as exc:
+        raise UsageError(str(exc)) from None
+    if duration_s is not None:
+        if not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
+            raise UsageError(f"--duration {duration_s!r}: must be in (0, 1e6] s")
+        scenario = dataclasses.replace(scenario, duration_s=duration_s)
+    if "stereo" in ipm.sensors:
+        spec = scenario.camera(scenario.perception.camera)
+        if spec.baseline_m <= 0.0:
+            raise ScenarioError(
+                f"{scenario.source}: perception.camera = {spec.name!r}: not a stereo camera"
+            )
+        if resolution is not None:
+            w, h = resolution
+            if not (8 <= w <= 8192 and 8 <= h <= 8192):
+                raise UsageError(f"--resolution {w}x{h}: width and height must be in [8, 8192]")
+            cams = tuple(
+                dataclasses.replace(c, width_px=w, height_px=h) if c.name == spec.name else c
+                for c in scenario.cameras
+            )
+            scenario = dataclasses.replace(scenario, cameras=cams)
+    if "lidar" in ipm.sensors and scenario.perception.lidar not in {
+        m.name for m in scenario.lidars
+    }:
+        raise ScenarioError(
+            f"{scenario.source}: perception.lidar = {scenario.perception.lidar!r}: no such "
+            f"LiDAR (lidars: {', '.join(m.name for m in scenario.lidars) or 'none'})"
+        )
+    return scenario, source
+
+
+def summary_rows(metrics: dict[str, Any]) -> list[tuple[Any, ...]]:
+    """The short table the command prints."""
+    rows: list[tuple[Any, ...]] = []
+    for f in metrics["fill"]:
+        rows.append(
+            (
+                f"row {f['row']} edge height",
+                f"{f['edge_height_m']:+.3f} m",
+                f"target {f['target_m']:+.2f}",
+            )
+        )
+    rows.append(("bushels loaded", f"{metrics['bushels_loaded']:.1f}", ""))
+    rows.append(("spilled", f"{metrics['spilled_bu']:.2f} bu", ""))
+    rows.append(("auto-stops", metrics["auto_stops"], ""))
+    for name, stats in metrics["mae_m"].items():
+        value = "-" if stats is None else f"{100 * stats['mean']:.2f} cm"
+        extra = (
+            ""
+            if stats is None
+            else f"max {100 * stats['max']:.1f}, final {100 * stats['final']:.1f}"
+        )
+        rows.append((f"MAE {name} (Eq. 6.11)", value, extra))
+    rows.append(
+        ("real-time factor", f"{metrics['realtime_factor']:.2f}", f"{metrics['wall_s']:.1f} s wall")
+    )
+    return rows
+
+
+def _resolution(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    return w, h
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from grainsim import report
+    from grainsim.progress import Progress
+    from ipm_eval.loop import run_loop
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
+        raise UsageError(f"--rerun {args.rerun}: expected a .rrd file name")
+    scenario, source = prepare(
+        load_scenario(args.scenario), args.perception, args.duration, _resolution(args.resolution)
+    )
+    recorder = None
+    if args.rerun is not None:
+        from grainsim.rerun_log import Recorder
+
+        recorder = Recorder(Path(args.rerun))
+    ticks = math.floor(scenario.duration_s * scenario.perception.rate_hz + 1e-9) + 1
+    try:
+        with Progress(ticks, label="ticks", enabled=not args.quiet) as progress:
+            result = run_loop(
+                scenario, source, on_tick=lambda _t: progress.advance(), recorder=recorder
+            )
+    finally:
+        if recorder is not None:
+            recorder.close()
+    written = result.write(out)
+    if recorder is not None:
+        written.append(recorder.path)
+    report.table(("", "value", ""), summary_rows(result.metrics))
+    report.info(f"wrote {len(written)} files: {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``loop`` on the CLI's subparsers."""
+    p = sub.add_parser("loop", help="run the closed unloading loop with a perception source")
+    p.add_argument("scenario", help="scenario file or preset (e.g. scenario_a)")
+    p.add_argument(
+        "--perception",
+        default=None,
+        help="ground_truth, lidar_benchmark, stereo, stereo+fusion or plugin:module:factory "
+        "(default: the scenario's perception.source)",
+    )
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--rerun", default=None, help="also write a rerun recording (FILE.rrd)")
+    p.add_argument("--duration", type=float, default=None, help="override the duration, s")
+    p.add_argument("--resolution", default=None, help="camera WIDTHxHEIGHT override")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd)
