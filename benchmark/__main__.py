@@ -44,6 +44,11 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "stereo IPM extractor: ms, MAE and coverage over resolutions, SGBM modes, "
         "numDisparities and block sizes; Pareto front and overhead vs raw SGBM",
     ),
+    "loop": (
+        "benchmark.loop",
+        "closed-loop real-time factor: scenario_a with stereo+fusion at 1280x720 and with "
+        "ground truth",
+    ),
     "camera": (
         "benchmark.camera",
         "ms per stereo pair: rendering, image formation and lens effects",

@@ -56,7 +56,9 @@ QUICK_REPEATS = 1
 MIN_COVERAGE = 0.6
 #: Target: the extractor's total time over the raw ``StereoSGBM.compute`` time.
 TARGET_OVERHEAD = 1.25
-UNLOAD_TIME_S = 120.0
+#: Unload times of the frame set, s: a pile on the bare floor, and the cart heaped above
+#: its rim near the camera (the nearest grain, so the largest disparities).
+UNLOAD_TIMES_S = (120.0, 300.0)
 HALF_FULL_SCENARIO = (
     "extends: default\nduration_s: 10.0\nunload: {start_s: 100.0}\n"
     "initial_fill: {kind: level, level_m: 0.9}\n"
@@ -106,7 +108,8 @@ def _worlds(quick: bool) -> list[tuple[str, Any, Any]]:
         out = [("half_full", half.world_at(0.0), half.camera("ipm"))]
     if not quick:
         default = scenes.load_scenario("default")
-        out.append(("unload_120s", default.world_at(UNLOAD_TIME_S), default.camera("ipm")))
+        for t_s in UNLOAD_TIMES_S:
+            out.append((f"unload_{t_s:.0f}s", default.world_at(t_s), default.camera("ipm")))
     return out
 
 

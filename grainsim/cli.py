@@ -17,7 +17,6 @@ from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 #: ``func`` (imported when the parser is built; heavy imports stay inside the commands).
 COMMAND_MODULES: tuple[str, ...] = (
     "grainsim.evaluate_job",
-    "grainsim.dataset_job",
     "grainsim.loop_job",
 )
 

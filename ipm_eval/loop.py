@@ -211,6 +211,7 @@ def run_loop(
     auto_stops = 0
     last_obs: IPMOutput | None = None
     last_fused = last_model = None
+    stage_s = dict.fromkeys(("sensors", "perception", "fusion_and_control", "plant"), 0.0)
     wall_start = time.perf_counter()
     from ipm_eval.stereo_ipm import StreamState
     from sensors.capture import frame_rng
@@ -221,13 +222,16 @@ def run_loop(
         boot = (boot_x, boot_y, boot_z)
         impact = model.impact_point(boot)
         flow = flow_m3s if auger_on else 0.0
-        world = compose_world(s, t, model.heightmap, boot, flow, impact)
+        surface = model.heightmap
+        truth_msg = IPMOutput.from_heightmap(surface, cart, "active", t, impact)
+        world = compose_world(s, t, surface, boot, flow, impact)
         boot_x_measured = _gnss_boot_x(gnss, t, world, s)
         stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, auger_on)
         frame = None
         if spec.in_outage(t):
             obs = IPMOutput.not_ready(t)
         else:
+            clock = time.perf_counter()
             frame = PerceptionFrame(
                 t_s=t,
                 cart=cart,
@@ -235,12 +239,17 @@ def run_loop(
                 stream=stream,
                 stereo=None if capturer is None else capturer.capture(world, frame_rng(s.seed, k)),
                 lidar_points_cart=None if lidar is None else lidar(world, frame_rng(s.seed, k)),
-                truth=world.grain if "truth" in ipm.sensors else None,
+                truth=surface if "truth" in ipm.sensors else None,
                 truth_impact_xy_m=impact if "truth" in ipm.sensors else None,
+                truth_ipm=truth_msg if "truth" in ipm.sensors else None,
             )
+            stage_s["sensors"] += time.perf_counter() - clock
+            clock = time.perf_counter()
             obs = ipm.observe(frame)
+            stage_s["perception"] += time.perf_counter() - clock
         last_obs = obs
         ok = obs.status == "active"
+        clock = time.perf_counter()
 
         if fusion is not None and model_only is not None:
             est = fusion.update(t, obs, np.array(boot), auger_on)
@@ -265,9 +274,10 @@ def run_loop(
         nudges = movement.step(t, command.desired_x_cart_m, boot_x_measured)
         if nudges:
             sync.nudge(nudges)
+        stage_s["fusion_and_control"] += time.perf_counter() - clock
 
-        truth = IPMOutput.from_heightmap(model.heightmap, cart, "active", t).heights_m
-        cell = impact_cell_of(impact, cart)
+        truth = truth_msg.heights_m
+        cell = truth_msg.impact_cell
         mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
         if cell is not None:
             if ok:
@@ -298,15 +308,18 @@ def run_loop(
             on_tick(t)
         if k == n_ticks:
             break
+        clock = time.perf_counter()
         for _ in range(n_sub):
             boot_x = geometry.boot_x_cart_m(sync.position_m)
             model.step((boot_x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
             sync.step(dt)
+        stage_s["plant"] += time.perf_counter() - clock
     wall_s = time.perf_counter() - wall_start
 
     final_cell = impact_cell_of(model.impact_point((boot_x, boot_y, boot_z)), cart)
     column = 0.5 * (IPM_GRID_SHAPE[1] - 1) if final_cell is None else float(final_cell[1])
     metrics = _metrics(s, model, initial_m3, series, auto_stops, column, wall_s, fused)
+    metrics["stage_wall_s"] = stage_s
     profiles: dict[str, np.ndarray | None] = {
         "truth": IPMOutput.from_heightmap(model.heightmap, cart, "active", 0.0).heights_m,
         "camera": None if last_obs is None else np.asarray(last_obs.heights_m),

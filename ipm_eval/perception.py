@@ -55,6 +55,9 @@ class PerceptionFrame:
         The true grain surface (cart frame) — only for ``ground_truth`` (None otherwise).
     truth_impact_xy_m:
         The true impact point, cart frame, m (with ``truth`` only).
+    truth_ipm:
+        The message a perfect IPM sends for ``truth`` (with ``truth`` only; None when the
+        frame was made by hand).
     """
 
     t_s: float
@@ -65,6 +68,7 @@ class PerceptionFrame:
     lidar_points_cart: np.ndarray | None = None
     truth: Heightmap | None = None
     truth_impact_xy_m: tuple[float, float] | None = None
+    truth_ipm: IPMOutput | None = None
 
 
 @runtime_checkable
@@ -84,6 +88,8 @@ class GroundTruthPerception:
     sensors: tuple[str, ...] = ("truth",)
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
+        if frame.truth_ipm is not None:
+            return frame.truth_ipm
         if frame.truth is None:
             raise ValueError("ground-truth perception needs frame.truth")
         return IPMOutput.from_heightmap(

@@ -40,6 +40,12 @@ def gain_dn_per_e(spec: NoiseSpec) -> float:
     return (2.0 ** int(spec.bit_depth) - 1.0) / float(spec.full_well_e)
 
 
+#: ``shot_noise: hybrid`` draws the exact Poisson law below this mean charge, e⁻ (chosen:
+#: the Gaussian approximation's skewness 1/sqrt(λ) is 0.18 at 30 e⁻ and its total-variation
+#: distance to the Poisson law falls below 2 % beyond it).
+POISSON_BELOW_E = 30.0
+
+
 def _charge_ceiling_e(spec: NoiseSpec) -> float:
     """Largest expected charge kept, e⁻: far enough above the full well that no noise draw
     from it can fall back below the well (> 20 σ), yet finite for any radiance (chosen)."""
@@ -119,14 +125,25 @@ def sample_electrons(
             electrons += np.float32(spec.read_noise_e) * rng.standard_normal(
                 lam.shape, dtype=np.float32
             )
-    elif spec.shot_noise == "fast":
+    elif spec.shot_noise in ("fast", "hybrid"):
         electrons = standard_normal_fast(rng, lam.shape)
         sd = lam + read_var
         np.sqrt(sd, out=sd)
         electrons *= sd
         electrons += lam
+        if spec.shot_noise == "hybrid":
+            dark = lam < np.float32(POISSON_BELOW_E)
+            if dark.any():
+                exact = rng.poisson(lam[dark]).astype(np.float32)
+                if spec.read_noise_e > 0.0:
+                    exact += np.float32(spec.read_noise_e) * rng.standard_normal(
+                        exact.shape, dtype=np.float32
+                    )
+                electrons[dark] = exact
     else:
-        raise ValueError(f"spec.shot_noise must be 'poisson' or 'fast', got {spec.shot_noise!r}")
+        raise ValueError(
+            f"spec.shot_noise must be 'poisson', 'fast' or 'hybrid', got {spec.shot_noise!r}"
+        )
     # maximum/minimum rather than clip: the same result, several times faster in numpy.
     np.maximum(electrons, 0.0, out=electrons)
     np.minimum(electrons, full_well, out=electrons)

@@ -29,6 +29,15 @@ perception:
   source: stereo+fusion
   camera: ipm
   rate_hz: 5.0
+cameras:
+  - name: ipm                 # the IPM stereo camera on the auger (seed 5.2.1), as in default
+    mount: {kind: auger, along_tube: 0.7, radial_deg: 0.0, pitch_deg: 24.0}
+    width_px: 1280
+    height_px: 720
+    hfov_deg: 130.0
+    baseline_m: 0.20
+    imaging:
+      noise: {shot_noise: hybrid}  # exact Poisson in the dark, Gaussian elsewhere (speed)
 lidars:
   - name: benchmark
     preset: ouster_os0_64

@@ -33,7 +33,7 @@ QUANT_VAR_DN2 = 1.0 / 12.0
 NOISY_12BIT = NoiseSpec(bit_depth=12, read_noise_e=20.0, dark_current_e_s=2.0e4)
 NOISY_EXPOSURE_S = 0.01
 
-SHOT_NOISE_MODES = ["fast", "poisson"]
+SHOT_NOISE_MODES = ["fast", "hybrid", "poisson"]
 
 
 def radiance_for_electrons(spec: NoiseSpec, electrons: float, exposure_s: float) -> float:
@@ -234,3 +234,24 @@ def test_output_in_range_for_any_light(
 
 def _rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(seed)
+
+
+def test_hybrid_is_the_exact_poisson_law_in_the_dark_and_gaussian_in_the_light() -> None:
+    """Without read noise: at λ = 3 e⁻ (below the hybrid threshold) the draws are integers
+    whose frequencies match the Poisson law; at λ = 400 e⁻ they are the fast draws."""
+    from sensors.noise import POISSON_BELOW_E
+
+    spec = dataclasses.replace(NoiseSpec(), shot_noise="hybrid", read_noise_e=0.0)
+    dark = sample_electrons(np.full((400, 500), 3.0, np.float32), spec, _rng(4))
+    assert np.array_equal(dark, np.round(dark))
+    k = np.arange(12)
+    observed = np.array([np.count_nonzero(dark == v) for v in k])
+    expected = stats.poisson.pmf(k, 3.0) * dark.size
+    chi2 = float(np.sum((observed - expected) ** 2 / expected))
+    assert chi2 < stats.chi2.ppf(0.999, len(k) - 1)
+    assert POISSON_BELOW_E < 400.0
+    bright = np.full((64, 64), 400.0, np.float32)
+    fast = dataclasses.replace(spec, shot_noise="fast")
+    assert np.array_equal(
+        sample_electrons(bright, spec, _rng(5)), sample_electrons(bright, fast, _rng(5))
+    )

@@ -1,0 +1,91 @@
+"""``python -m benchmark loop``: real-time factor of the closed loop.
+
+Scenario A (half-full Brandt 1020XR, back to front, day) with ``stereo+fusion`` at
+1280 × 720 — every tick renders the IPM stereo pair, forms both images, runs the
+reference IPM, fusion, the model-only predictor, the controller and the plant — and with
+``ground_truth`` (nothing rendered). Each run's wall time is split by stage
+(``metrics.stage_wall_s``). Peer: the seed's fusion alone ran at about 15× real time in
+MATLAB (Table 6.2); the ground-truth loop runs fusion's predictor, the controller and the
+plant. Targets: ``rtf_stereo_fusion_720p`` >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from benchmark.__main__ import Reporter
+
+SCENARIO = "scenario_a"
+#: Simulated seconds of the stereo run (quick: a short piece).
+STEREO_DURATION_S = 120.0
+QUICK_STEREO_DURATION_S = 4.0
+#: Ground-truth runs; the figure is the best (the machine is shared).
+GROUND_TRUTH_REPEATS = 3
+TARGET_RTF_STEREO = 1.0
+TARGET_RTF_GROUND_TRUTH = 200.0
+
+
+def run(quick: bool) -> dict[str, Any]:
+    from ipm_eval.loop import run_loop
+    from scenes import load_scenario
+
+    s = load_scenario(SCENARIO)
+    cam = s.camera(s.perception.camera)
+    assert (cam.width_px, cam.height_px) == (1280, 720)
+    run_loop(dataclasses.replace(s, duration_s=1.0), "ground_truth")  # warm the compiled code
+    gt = [run_loop(s, "ground_truth").metrics for _ in range(1 if quick else GROUND_TRUTH_REPEATS)]
+    best_gt = max(gt, key=lambda m: m["realtime_factor"])
+    duration = QUICK_STEREO_DURATION_S if quick else STEREO_DURATION_S
+    stereo = run_loop(dataclasses.replace(s, duration_s=duration), "stereo+fusion").metrics
+    ticks = round(duration * s.perception.rate_hz) + 1
+    per_tick_ms = {k: 1000.0 * v / ticks for k, v in stereo["stage_wall_s"].items()}
+    return {
+        "scenario": SCENARIO,
+        "rtf_stereo_fusion_720p": stereo["realtime_factor"],
+        "rtf_ground_truth": best_gt["realtime_factor"],
+        "stereo_duration_s": duration,
+        "stereo_wall_s": stereo["wall_s"],
+        "stereo_ms_per_tick": per_tick_ms,
+        "ground_truth_wall_s": best_gt["wall_s"],
+        "target_rtf_stereo_fusion_720p": TARGET_RTF_STEREO,
+        "target_rtf_ground_truth": TARGET_RTF_GROUND_TRUTH,
+        "seed_fusion_rtf_matlab": 15.0,
+    }
+
+
+def main(args: argparse.Namespace, reporter: Reporter) -> int:
+    figures = run(args.quick)
+    ms = figures["stereo_ms_per_tick"]
+    lines = [
+        f"{SCENARIO}, stereo+fusion at 1280x720: real-time factor "
+        f"{figures['rtf_stereo_fusion_720p']:.2f} (target >= {TARGET_RTF_STEREO:g}) over "
+        f"{figures['stereo_duration_s']:g} s simulated in {figures['stereo_wall_s']:.1f} s",
+        "  per tick: " + ", ".join(f"{k} {v:.0f} ms" for k, v in ms.items()),
+        f"{SCENARIO}, ground_truth: real-time factor {figures['rtf_ground_truth']:.0f} "
+        f"(target >= {TARGET_RTF_GROUND_TRUTH:g}; the seed's fusion alone: about 15 in MATLAB)",
+    ]
+    for line in lines:
+        reporter.line(line)
+    rows = [
+        [
+            "stereo+fusion, 1280x720",
+            f"{figures['rtf_stereo_fusion_720p']:.2f}",
+            f"{TARGET_RTF_STEREO:g}",
+        ],
+        ["ground_truth", f"{figures['rtf_ground_truth']:.0f}", f"{TARGET_RTF_GROUND_TRUTH:g}"],
+    ]
+    if args.results is not None:
+        table = reporter.table(["perception", "real-time factor", "target"], rows)
+        body = (
+            f"{reporter.provenance('loop', bool(args.quick))}\n\n{table}\n\n"
+            "Per stereo+fusion tick (ms): "
+            + ", ".join(f"{k} {v:.0f}" for k, v in ms.items())
+            + f". Stereo run: {figures['stereo_duration_s']:g} s simulated; ground truth: "
+            f"the full {SCENARIO}, best of {GROUND_TRUTH_REPEATS}."
+        )
+        reporter.write_section(args.results, "loop", body)
+    reporter.figures(figures)
+    return 0
