@@ -9,8 +9,9 @@ SYSTEM_PACKAGES := libosmesa6 libusb-1.0-0
 
 .PHONY: demo test system-deps
 
+# The full evaluation: scenario A closed loop with the stereo IPM and fusion.
 demo: system-deps $(STAMP)
-	$(VENV)/bin/grainsim demo --out out/demo
+	$(VENV)/bin/grainsim loop scenario_a --perception stereo+fusion --out out/demo --rerun out/demo/scenario_a.rrd
 
 test: system-deps $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -55,6 +55,9 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     ),
 }
 
+#: The results file ``all`` rewrites by default.
+DEFAULT_RESULTS = Path("benchmark/RESULTS.md")
+
 #: Header of a results file created from scratch.
 RESULTS_HEADER = (
     "# Benchmark results\n\n"
@@ -196,13 +199,50 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
             metavar="PATH",
             help=f"rewrite the '## {name}' section of this markdown file with the figures",
         )
-        if name == chosen:
+        if name == chosen or chosen == "all":
             module = importlib.import_module(module_name)
             add_arguments = getattr(module, "add_arguments", None)
             if add_arguments is not None:
                 add_arguments(sub)
             sub.set_defaults(_module=module)
+    sub = commands.add_parser(
+        "all",
+        help="run every benchmark and rewrite its section of the results file",
+        description="Run every benchmark, one after the other, each writing its section of "
+        "--results (default benchmark/RESULTS.md). With --json the last line holds one "
+        "object with every benchmark's figures by name.",
+    )
+    sub.add_argument("--json", action="store_true", help="end with one JSON line of figures")
+    sub.add_argument("--quick", action="store_true", help="shrunken runs (smoke test)")
+    sub.add_argument(
+        "--results", type=Path, metavar="PATH", default=DEFAULT_RESULTS, help="results file"
+    )
     return parser
+
+
+def run_all(argv: Sequence[str], args: argparse.Namespace) -> int:
+    """Every registered benchmark in turn with the common options of ``all``; a failing
+    one is reported and the others still run; the status is the worst."""
+    import io
+
+    outer = Reporter(json_mode=args.json)
+    figures: dict[str, Any] = {}
+    worst = 0
+    for name in BENCHMARKS:
+        sub_argv = [name] + (["--quick"] if args.quick else [])
+        sub_argv += ["--results", str(args.results), "--json"]
+        sub_args = build_parser(sub_argv).parse_args(sub_argv)
+        buffer = io.StringIO()
+        reporter = Reporter(json_mode=True, out=buffer)
+        status = int(sub_args._module.main(sub_args, reporter))
+        lines = buffer.getvalue().splitlines()
+        human, last = lines[:-1], lines[-1] if lines else "{}"
+        if not args.json:
+            outer.line("\n".join([f"== {name} ==", *human]))
+        figures[name] = json.loads(last) if status == 0 else {"status": status}
+        worst = max(worst, status)
+    outer.figures(figures)
+    return worst
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -210,6 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     its exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
+    if args.benchmark == "all":
+        return run_all(argv, args)
     reporter = Reporter(json_mode=args.json)
     return int(args._module.main(args, reporter))
 

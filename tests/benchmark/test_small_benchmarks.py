@@ -34,3 +34,31 @@ def test_camera_benchmark_quick() -> None:
     figures = quick_json("camera")
     for row in figures["resolutions"]:
         assert all(math.isfinite(v) for k, v in row.items() if k.startswith("ms_"))
+
+
+def test_loop_benchmark_quick() -> None:
+    figures = quick_json("loop")
+    assert figures["rtf_stereo_fusion_720p"] > 0
+    assert figures["rtf_ground_truth"] > figures["rtf_stereo_fusion_720p"]
+    assert set(figures["stereo_ms_per_tick"]) == {
+        "sensors",
+        "perception",
+        "fusion_and_control",
+        "plant",
+    }
+
+
+def test_all_runs_every_registered_benchmark_into_one_results_file(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    """`all` with the registry cut to one benchmark: its section is written and the JSON
+    line holds its figures under its name."""
+    import benchmark.__main__ as bm
+
+    monkeypatch.setattr(bm, "BENCHMARKS", {"lidar": bm.BENCHMARKS["lidar"]})
+    results = tmp_path / "RESULTS.md"
+    assert bm.main(["all", "--quick", "--json", "--results", str(results)]) == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(doc) == {"lidar"}
+    assert doc["lidar"]["points_per_s_best"] > 0
+    assert "## lidar" in results.read_text(encoding="utf-8")
