@@ -7,7 +7,7 @@ VENV := .venv
 STAMP := $(VENV)/.grainsim-installed
 SYSTEM_PACKAGES := libosmesa6 libusb-1.0-0
 
-.PHONY: demo test system-deps
+.PHONY: demo test test-slow system-deps
 
 # The full evaluation: scenario A closed loop with the stereo IPM and fusion.
 demo: system-deps $(STAMP)
@@ -17,7 +17,11 @@ test: system-deps $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
-	$(VENV)/bin/python -m pytest -W error
+	$(VENV)/bin/python -m pytest -W error -m "not slow"
+
+# The closed-loop runs that take minutes (seed 6.3.3 at 1280 x 720); CI runs them too.
+test-slow: system-deps $(STAMP)
+	$(VENV)/bin/python -m pytest -W error -m slow
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)

@@ -53,6 +53,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "benchmark.camera",
         "ms per stereo pair: rendering, image formation and lens effects",
     ),
+    "dataset": ("benchmark.dataset", "dataset frames/s on 1 and 2 local workers and 2 Ray workers"),
 }
 
 #: The results file ``all`` rewrites by default.

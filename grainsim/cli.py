@@ -17,7 +17,10 @@ from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 #: ``func`` (imported when the parser is built; heavy imports stay inside the commands).
 COMMAND_MODULES: tuple[str, ...] = (
     "grainsim.evaluate_job",
+    "grainsim.dataset_job",
     "grainsim.loop_job",
+    "grainsim.score_job",
+    "grainsim.placement_job",
 )
 
 
@@ -73,9 +76,25 @@ def _cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
-    _, images = render_still(request)
+    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
+        raise UsageError(f"--rerun {args.rerun}: expected a .rrd file name")
+    camera, images = render_still(request)
     name = f"{request.camera.name}_t{request.t_s:07.2f}"
-    for path in write_still(out, name, images):
+    written = write_still(out, name, images)
+    if args.rerun is not None:
+        from grainsim.rerun_log import Recorder, image_u8
+
+        world = request.scenario.world_at(request.t_s)
+        recorder = Recorder(Path(args.rerun))
+        try:
+            recorder.set_time(request.t_s)
+            recorder.heightmap("world/cart/grain", world.grain, world.T_world_cart, (230, 190, 60))
+            recorder.camera(f"world/{request.camera.name}", camera, image_u8(images["rgb"]))
+            recorder.depth(f"world/{request.camera.name}/depth", images["depth"])
+        finally:
+            recorder.close()
+        written.append(recorder.path)
+    for path in written:
         report.info(f"wrote {path}")
     return 0
 
@@ -100,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default=None, help="camera name (default: the first camera)")
     p.add_argument("--time", type=float, default=0.0, help="scenario time, s (default 0)")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--rerun", default=None, help="also write a rerun recording (FILE.rrd)")
     p.set_defaults(func=_cmd_render)
     for module in COMMAND_MODULES:
         importlib.import_module(module).add_parser(sub)

@@ -16,6 +16,11 @@ def error(message: str) -> None:
     sys.stderr.write(f"grainsim: error: {message}\n")
 
 
+def warning(message: str) -> None:
+    """A one-line warning on stderr: something was skipped, the command carries on."""
+    sys.stderr.write(f"grainsim: warning: {message}\n")
+
+
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> None:
     """A plain aligned table on stdout."""
     cells = [[str(h) for h in headers]] + [[_fmt(v) for v in row] for row in rows]

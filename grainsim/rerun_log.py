@@ -51,6 +51,13 @@ def surface_mesh(
     return pts.astype(np.float32), tris.astype(np.uint32)
 
 
+def image_u8(rgb_linear: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 sRGB of a linear radiance image (auto-exposed), for logging."""
+    from grainsim.images import linear_to_srgb8
+
+    return linear_to_srgb8(rgb_linear)
+
+
 class Recorder:
     """A rerun recording written to ``path`` as it is logged."""
 
@@ -108,6 +115,12 @@ class Recorder:
         self.rec.log(path, rr.Pinhole(image_from_camera=K, width=size[0], height=size[1]))
         if image is not None:
             self.rec.log(f"{path}/image", rr.Image(np.ascontiguousarray(image[::k, ::k])))
+
+    def depth(self, path: str, depth_m: np.ndarray) -> None:
+        """(H, W) float depth, m, NaN = no hit, downscaled like the images."""
+        k = IMAGE_DOWNSCALE
+        d = np.nan_to_num(np.asarray(depth_m, dtype=np.float32)[::k, ::k], nan=0.0)
+        self.rec.log(path, self.rr.DepthImage(d, meter=1.0))
 
     def points(self, path: str, points_world: np.ndarray) -> None:
         self.rec.log(path, self.rr.Points3D(points_world, radii=0.01))

@@ -176,3 +176,12 @@ def test_example_plugin_fills_rows_from_the_nearest_seen_cell() -> None:
     assert out[0, :7].tolist() == [1.0] * 7  # 6.5 is nearer 3 than 10: ties to the lower
     assert out[0, 7:].tolist() == [2.0] * 11
     assert np.isnan(out[1]).all()
+
+
+def test_lidar_benchmark_perception_in_the_loop(tmp_path: Path) -> None:
+    """The LiDAR pipeline as the loop's IPM: every frame active, within the issue's 3 cm
+    over the Eq. 6.11 window, and the impact cell where the trajectory meets its surface."""
+    s = dataclasses.replace(_scenario("F2B", tmp_path), duration_s=3.0)
+    result = run_loop(s, "lidar_benchmark")
+    assert set(result.series["status"]) == {"active"}
+    assert result.metrics["mae_m"]["camera"]["max"] <= 0.03

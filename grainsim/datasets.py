@@ -1,0 +1,235 @@
+"""Reading a ``grainsim dataset`` folder back for a training loop.
+
+>>> import grainsim.datasets
+>>> data = grainsim.datasets.load("out/dataset")      # doctest: +SKIP
+>>> for frame in data:                                  # doctest: +SKIP
+...     left = frame.stereo["ipm"].left                 # (H, W, 3) uint8
+...     points = frame.lidar["benchmark"].xyz           # (n, 3) float32, m
+
+:func:`load` reads the manifest; each frame's files are read when the frame is indexed,
+so a dataset larger than memory iterates one frame at a time.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, overload
+
+import numpy as np
+
+from scenes.heightmap import Heightmap
+from sensors.stereo import StereoCamera
+
+#: KITTI's 16-bit PNG scale (stored value = quantity · 256, 0 = invalid).
+KITTI_SCALE = 256.0
+
+
+@dataclass(frozen=True, eq=False)
+class StereoSample:
+    """One stereo camera's share of a frame.
+
+    Attributes
+    ----------
+    left, right:
+        (H, W, 3) uint8 sRGB images.
+    depth_m:
+        (H, W) float32 ground-truth depth along the left optical axis, m; NaN = no hit.
+    disparity_px:
+        (H, W) float32 ground-truth left disparity, px, decoded from the KITTI PNG
+        (1/256 px steps); NaN = invalid (no hit, or occluded in the right view).
+    labels:
+        (H, W) uint8 label ids of the left view (``labels_legend.json``).
+    rig:
+        The rectified rig, posed in the frame's world.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    depth_m: np.ndarray
+    disparity_px: np.ndarray
+    labels: np.ndarray
+    rig: StereoCamera
+
+
+@dataclass(frozen=True, eq=False)
+class LidarSample:
+    """One LiDAR's returns (only beams that returned).
+
+    Attributes
+    ----------
+    xyz:
+        (n, 3) float32 points in the LiDAR frame (x forward, y left, z up), m.
+    range_m:
+        (n,) float32 measured range, m.
+    azimuth_rad, elevation_rad:
+        (n,) float32 beam angles, rad.
+    ring:
+        (n,) uint16 channel index.
+    label:
+        (n,) uint8 label id of the surface hit.
+    T_world_lidar:
+        (4, 4) float64 pose, LiDAR frame → world, m.
+    """
+
+    xyz: np.ndarray
+    range_m: np.ndarray
+    azimuth_rad: np.ndarray
+    elevation_rad: np.ndarray
+    ring: np.ndarray
+    label: np.ndarray
+    T_world_lidar: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One frame of a dataset.
+
+    Attributes
+    ----------
+    index, t_s:
+        Frame index and scenario time, s.
+    meta:
+        The frame's manifest row (lighting, dust, poses as 16 row-major float64, fill
+        volume, file paths relative to the dataset folder).
+    stereo:
+        Camera name → :class:`StereoSample` (empty without the stereo sensor).
+    lidar:
+        LiDAR name → :class:`LidarSample` (empty without the LiDAR sensor).
+    heightmap:
+        Ground-truth grain surface over the cart interior, cart frame, m.
+    ipm_heights_m:
+        (32, 18) float32 IPM grid: height above the near rim, m, 5 cm steps; NaN = not
+        seen.
+    ipm_impact_cell:
+        (i, j) IPM cell where the stream lands, or None.
+    """
+
+    index: int
+    t_s: float
+    meta: dict[str, Any]
+    stereo: dict[str, StereoSample]
+    lidar: dict[str, LidarSample]
+    heightmap: Heightmap
+    ipm_heights_m: np.ndarray
+    ipm_impact_cell: tuple[int, int] | None
+
+
+def _png(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    with Image.open(path) as image:
+        if image.mode == "RGB":
+            return np.asarray(image, dtype=np.uint8).copy()
+        if image.mode == "P":
+            return np.asarray(image, dtype=np.uint8).copy()
+    import cv2
+
+    coded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if coded is None or coded.dtype != np.uint16:
+        raise ValueError(f"{path}: expected an RGB, indexed or 16-bit grey PNG")
+    return coded
+
+
+def kitti_decode(coded: np.ndarray) -> np.ndarray:
+    """(H, W) uint16 KITTI PNG values → (H, W) float32 quantity (value / 256; NaN where 0)."""
+    out = coded.astype(np.float32) / np.float32(KITTI_SCALE)
+    out[coded == 0] = np.nan
+    return out
+
+
+class Dataset(Sequence[Frame]):
+    """The frames of a dataset folder, read on indexing (see :func:`load`)."""
+
+    def __init__(self, path: str | Path) -> None:
+        import pyarrow.parquet as pq
+
+        self.path = Path(path)
+        manifest = self.path / "manifest.parquet"
+        if not manifest.is_file():
+            raise FileNotFoundError(
+                f"{self.path}: no manifest.parquet (not a finished grainsim dataset; run "
+                "`grainsim dataset ... --resume` to finish it)"
+            )
+        self.manifest = pq.read_table(manifest)
+        self.info = json.loads((self.path / "dataset.json").read_text(encoding="utf-8"))
+        self._rows = self.manifest.to_pylist()
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    @overload
+    def __getitem__(self, k: int) -> Frame: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> list[Frame]: ...
+
+    def __getitem__(self, k: int | slice) -> Frame | list[Frame]:
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if not -len(self) <= k < len(self):
+            raise IndexError(f"frame index {k} out of range for {len(self)} frames")
+        return self._frame(self._rows[k])
+
+    def __iter__(self) -> Iterator[Frame]:
+        for row in self._rows:
+            yield self._frame(row)
+
+    def _file(self, row: dict[str, Any], name: str) -> Path:
+        return self.path / row[f"file_{name}"]
+
+    def _frame(self, row: dict[str, Any]) -> Frame:
+        stereo = {}
+        for cam in self.info["cameras"]:
+            rig = StereoCamera.from_json(self._file(row, f"{cam}_calib.json").read_text("utf-8"))
+            stereo[cam] = StereoSample(
+                left=_png(self._file(row, f"{cam}_left.png")),
+                right=_png(self._file(row, f"{cam}_right.png")),
+                depth_m=np.load(self._file(row, f"{cam}_depth.npy")),
+                disparity_px=kitti_decode(_png(self._file(row, f"{cam}_disparity.png"))),
+                labels=_png(self._file(row, f"{cam}_labels.png")),
+                rig=rig,
+            )
+        lidar = {}
+        if self.info["lidars"]:
+            from grainsim.pcd import read_pcd
+
+            for name in self.info["lidars"]:
+                f = read_pcd(self._file(row, f"{name}.pcd"))
+                lidar[name] = LidarSample(
+                    xyz=np.stack([f["x"], f["y"], f["z"]], axis=1),
+                    range_m=f["range"],
+                    azimuth_rad=f["azimuth"],
+                    elevation_rad=f["elevation"],
+                    ring=f["ring"],
+                    label=f["label"],
+                    T_world_lidar=np.asarray(row[f"T_world_{name}"], dtype=np.float64).reshape(
+                        4, 4
+                    ),
+                )
+        with np.load(self._file(row, "heightmap.npz")) as h:
+            heightmap = Heightmap(
+                tuple(h["origin_xy_m"]),  # type: ignore[arg-type]
+                tuple(h["cell_xy_m"]),  # type: ignore[arg-type]
+                h["z"],
+                h["valid"],
+            )
+            ipm = np.asarray(h["ipm_heights_m"])
+            cell = tuple(int(v) for v in h["ipm_impact_cell"])
+        return Frame(
+            index=int(row["index"]),
+            t_s=float(row["t_s"]),
+            meta=row,
+            stereo=stereo,
+            lidar=lidar,
+            heightmap=heightmap,
+            ipm_heights_m=ipm,
+            ipm_impact_cell=None if cell == (-1, -1) else (cell[0], cell[1]),
+        )
+
+
+def load(path: str | Path) -> Dataset:
+    """The frames of the dataset folder ``path`` (a sequence of :class:`Frame`)."""
+    return Dataset(path)
