@@ -12,6 +12,9 @@ Every perception tick (``scenario.perception.rate_hz``, seed 5 Hz):
    and the IPM reports ``not_ready``.
 4. With ``stereo+fusion`` the fusion estimator (chapter 6) turns the message into a full
    profile; a model-only predictor from the same start runs beside it for comparison.
+   The camera-only estimate is the last ``active`` message, held through ``not_ready``
+   frames (what a controller without fusion knows); the Eq. 6.11 MAE of each source is
+   taken every tick around the true impact cell.
 5. The fill strategy picks the row and the auger state; the movement controller sends
    nudges to Machine Sync.
 6. The plant advances to the next tick in steps of the scenario's fill time step.
@@ -247,7 +250,8 @@ def run_loop(
             clock = time.perf_counter()
             obs = ipm.observe(frame)
             stage_s["perception"] += time.perf_counter() - clock
-        last_obs = obs
+        if obs.status == "active":
+            last_obs = obs
         ok = obs.status == "active"
         clock = time.perf_counter()
 
@@ -280,8 +284,8 @@ def run_loop(
         cell = truth_msg.impact_cell
         mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
         if cell is not None:
-            if ok:
-                mae["camera"] = neighbourhood_mae(obs.heights_m, truth, cell, p_mae, q_mae).mae_m
+            if last_obs is not None:  # camera only: the last active message, held
+                mae["camera"] = _nmae(last_obs.heights_m, truth, cell, p_mae, q_mae)
             if last_fused is not None and last_fused.initialised and last_model is not None:
                 mae["fusion"] = _nmae(last_fused.heights_m, truth, cell, p_mae, q_mae)
                 mae["model_only"] = _nmae(last_model.heights_m, truth, cell, p_mae, q_mae)
@@ -357,6 +361,7 @@ def _gnss_boot_x(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> 
 def _lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarray]:
     """A function world, rng → the scenario's perception LiDAR's points in the cart frame
     ((n, 3) float64 m, returns only)."""
+    from render.meshes import build_scene, update_scene
     from render.raycast import Raycaster
     from sensors.lidar import Lidar
 
@@ -368,9 +373,14 @@ def _lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarra
         )
     lidar = Lidar.from_mount_spec(mounts[name])
     raycaster = Raycaster()
+    meshes: list[Any] = []
 
     def scan(world: Any, rng: np.random.Generator) -> np.ndarray:
-        cloud = lidar.scan(world, "raycast", rng=rng, raycaster=raycaster)
+        if meshes:
+            update_scene(meshes[0], world)
+        else:
+            meshes.append(build_scene(world))
+        cloud = lidar.scan(world, "raycast", rng=rng, scene=meshes[0], raycaster=raycaster)
         T = np.linalg.inv(world.T_world_cart) @ lidar.pose(world)
         p = cloud.xyz[cloud.valid]
         return np.asarray(p @ T[:3, :3].T + T[:3, 3], dtype=np.float64)
