@@ -76,16 +76,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
-    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
-        raise UsageError(f"--rerun {args.rerun}: expected a .rrd file name")
+    from grainsim.cli_args import rerun_file
+
+    rrd = rerun_file(args.rerun)
     camera, images = render_still(request)
     name = f"{request.camera.name}_t{request.t_s:07.2f}"
     written = write_still(out, name, images)
-    if args.rerun is not None:
+    if rrd is not None:
         from grainsim.rerun_log import Recorder, image_u8
 
         world = request.scenario.world_at(request.t_s)
-        recorder = Recorder(Path(args.rerun))
+        recorder = Recorder(rrd)
         try:
             recorder.set_time(request.t_s)
             recorder.heightmap("world/cart/grain", world.grain, world.T_world_cart, (230, 190, 60))

@@ -432,20 +432,11 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
-    return w, h
-
-
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
+    from grainsim.cli_args import output_dir, resolution
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+    out = output_dir(args.out)
     conditions = None if args.conditions is None else args.conditions.split(",")
     plan = make_plan(
         load_scenario(args.scenario),
@@ -453,7 +444,7 @@ def _cmd(args: argparse.Namespace) -> int:
         conditions=conditions,
         camera=args.camera,
         lidar=args.lidar,
-        resolution=None if args.resolution is None else _resolution(args.resolution),
+        resolution=resolution(args.resolution),
         p=args.p,
         q=args.q,
     )

@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-from pathlib import Path
 from typing import Any
 
 from grainsim.errors import UsageError
@@ -91,34 +90,22 @@ def summary_rows(metrics: dict[str, Any]) -> list[tuple[Any, ...]]:
     return rows
 
 
-def _resolution(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
-    return w, h
-
-
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
+    from grainsim.cli_args import output_dir, rerun_file, resolution
     from grainsim.progress import Progress
     from ipm_eval.loop import run_loop
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
-    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
-        raise UsageError(f"--rerun {args.rerun}: expected a .rrd file name")
+    out = output_dir(args.out)
+    rrd = rerun_file(args.rerun)
     scenario, source = prepare(
-        load_scenario(args.scenario), args.perception, args.duration, _resolution(args.resolution)
+        load_scenario(args.scenario), args.perception, args.duration, resolution(args.resolution)
     )
     recorder = None
-    if args.rerun is not None:
+    if rrd is not None:
         from grainsim.rerun_log import Recorder
 
-        recorder = Recorder(Path(args.rerun))
+        recorder = Recorder(rrd)
     ticks = math.floor(scenario.duration_s * scenario.perception.rate_hz + 1e-9) + 1
     try:
         with Progress(ticks, label="ticks", enabled=not args.quiet) as progress:

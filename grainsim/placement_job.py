@@ -623,27 +623,17 @@ def write_rerun(path: Path, plan: PlacementPlan, ranked: Sequence[PlacementResul
 # -- command line --------------------------------------------------------------------------
 
 
-def _resolution(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 640x360") from None
-    return w, h
-
-
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
+    from grainsim.cli_args import output_dir, rerun_file, resolution
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+    out = output_dir(args.out)
+    rerun_file(args.rerun)
     if args.ray is not None and args.workers is not None:
         raise UsageError("--workers and --ray exclude each other (Ray schedules its own workers)")
     workers = 1 if args.workers is None else args.workers
     if workers < 1:
         raise UsageError(f"--workers {workers}: must be an integer >= 1")
-    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
-        raise UsageError(f"--rerun {args.rerun}: must name a .rrd file")
     if args.top < 1:
         raise UsageError(f"--top {args.top}: must be an integer >= 1")
     placements = None if args.mounts is None else load_mounts(args.mounts)
@@ -653,7 +643,7 @@ def _cmd(args: argparse.Namespace) -> int:
         states=args.states,
         conditions=None if args.conditions is None else args.conditions.split(","),
         camera=args.camera,
-        resolution=None if args.resolution is None else _resolution(args.resolution),
+        resolution=resolution(args.resolution),
     )
     if args.ray is not None:
         from grainsim.parallel import import_ray

@@ -1,0 +1,38 @@
+"""Checks of the arguments several commands share; each raises :class:`UsageError` with
+one line naming the option, the value and what is allowed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from grainsim.errors import UsageError
+
+
+def resolution(text: str | None) -> tuple[int, int] | None:
+    """``WIDTHxHEIGHT`` → (width, height) px, each in [8, 8192]; None stays None."""
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if not (8 <= w <= 8192 and 8 <= h <= 8192):
+        raise UsageError(f"--resolution {text}: width and height must be in [8, 8192] px")
+    return w, h
+
+
+def output_dir(path: str | Path) -> Path:
+    """``--out``: a directory that may exist (not a file)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    return out
+
+
+def rerun_file(path: str | Path | None) -> Path | None:
+    """``--rerun``: a ``.rrd`` file name, or None."""
+    if path is None:
+        return None
+    if not str(path).endswith(".rrd"):
+        raise UsageError(f"--rerun {path}: expected a .rrd file name")
+    return Path(path)
