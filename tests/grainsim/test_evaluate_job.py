@@ -171,3 +171,20 @@ def test_every_condition_is_known_to_the_lighting_presets() -> None:
 
     for c in CONDITIONS.values():
         assert section_preset("lighting", c.lighting).kind == c.lighting
+
+
+def test_same_command_same_bytes(tmp_path: Path) -> None:
+    """Two runs write the same frames.csv, lidar.csv and summary.json (timing.json is the
+    one file allowed to differ)."""
+    plan = make_plan(
+        load_scenario("default"),
+        states=1,
+        conditions=["day_auger_on"],
+        resolution=(320, 180),
+    )
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        run_evaluation(plan, out)
+    for name in ("frames.csv", "lidar.csv", "summary.json"):
+        a, b = ((o / name).read_bytes() for o in outs)
+        assert a == b, f"{name}: run 2 differs from run 1"
