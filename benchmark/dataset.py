@@ -7,7 +7,8 @@ the ground-truth heightmap) into its own folder, with one rendering thread per w
 the figure is the pool's scaling, not the libraries' internal threads. Workers are started
 and warmed up (a frame per worker, into a scratch folder) before the clock starts; the three
 configurations are then timed in turn, :data:`REPEATS` times, and each figure is the best
-run (other work on a shared machine only ever slows a run down). All folders must hold
+run (other work on a shared machine only ever slows a run down). The peer is two
+independent processes making every other frame, timed in the same turns. All folders must hold
 the same bytes; the benchmark says whether they do. ``--quick``: 2 frames at 160×90 of the
 first 20 s, a 16-beam LiDAR, one run.
 """
@@ -18,6 +19,7 @@ import argparse
 import dataclasses
 import functools
 import hashlib
+import json
 import os
 import tempfile
 import time
@@ -101,6 +103,59 @@ def _timed(
     return frames / wall, cpu_share, _digest(Path(job.out))
 
 
+_PEER_SCRIPT = """
+import json, sys, time
+from pathlib import Path
+from grainsim.dataset_job import prepare_output, render_frame, worker_init
+worker_init({threads})
+from benchmark.dataset import _job
+warm = _job(Path(sys.argv[1]) / "warm", 1, {res}, {quick})
+prepare_output(warm, resume=False, overwrite=False)
+render_frame(warm, 0)
+job = _job(Path(sys.argv[1]) / "frames", {frames}, {res}, {quick})
+(Path(job.out) / "frames").mkdir(parents=True, exist_ok=True)
+print("ready", flush=True)
+sys.stdin.readline()
+start, cpu = time.perf_counter(), time.process_time()
+for k in range(int(sys.argv[2]), {frames}, 2):
+    render_frame(job, k)
+print(json.dumps([time.perf_counter() - start, time.process_time() - cpu]), flush=True)
+"""
+
+
+def _independent_processes(tmp: Path, frames: int, quick: bool) -> tuple[float, float]:
+    """The peer: two separate Python processes (no pool, no shared queue) each making every
+    other frame, started together once both are warm. (frames per second, CPU share)."""
+    import subprocess
+    import sys
+
+    res = QUICK_RESOLUTION if quick else RESOLUTION
+    script = _PEER_SCRIPT.format(threads=THREADS_PER_WORKER, res=res, quick=quick, frames=frames)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(tmp / f"peer{k}"), str(k)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for k in range(2)
+    ]
+    for proc in procs:
+        assert proc.stdout is not None
+        if proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("a peer process failed to start")
+    for proc in procs:
+        assert proc.stdin is not None
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+    results = []
+    for proc in procs:
+        out, _ = proc.communicate()
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    wall = max(r[0] for r in results)
+    return frames / wall, sum(r[1] for r in results) / (2 * wall)
+
+
 def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     """Warm all three executors, then time them in turn ``REPEATS`` times (interleaved,
     so a burst of other load on the machine hits all three); each figure is the best."""
@@ -118,7 +173,12 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
         "resolution": f"{res[0]}x{res[1]}",
         "repeats": repeats,
     }
-    names = {"1_worker": "fps_1_worker", "2_workers": "fps_2_workers", "2_ray": "fps_2_ray"}
+    names = {
+        "1_worker": "fps_1_worker",
+        "2_workers": "fps_2_workers",
+        "2_ray": "fps_2_ray",
+        "2_processes": "fps_2_processes",
+    }
     best = dict.fromkeys(names, 0.0)
     share = dict.fromkeys(names, 0.0)
     digests: set[str] = set()
@@ -146,6 +206,14 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
                                 f"run {rep + 1}/{repeats}, {key}: {fps:.3f} frames/s, "
                                 f"workers got {cpu_share:.0%} of {workers} core(s)"
                             )
+                    fps, cpu_share = _independent_processes(tmp / f"peer-{rep}", frames, quick)
+                    if fps > best["2_processes"]:
+                        best["2_processes"], share["2_processes"] = fps, cpu_share
+                    if progress:
+                        progress(
+                            f"run {rep + 1}/{repeats}, 2 independent processes: {fps:.3f} "
+                            f"frames/s, they got {cpu_share:.0%} of 2 cores"
+                        )
         finally:
             ray.shutdown()
     for key, figure in names.items():
@@ -153,6 +221,7 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
         figures[f"cpu_share_{key}"] = share[key]
     figures["scaling_efficiency"] = figures["fps_2_workers"] / (2.0 * figures["fps_1_worker"])
     figures["ray_vs_local"] = figures["fps_2_ray"] / figures["fps_2_workers"]
+    figures["pool_vs_processes"] = figures["fps_2_workers"] / figures["fps_2_processes"]
     figures["identical_bytes"] = len(digests) == 1
     return figures
 
@@ -169,10 +238,13 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             f"≥ {SCALING_TARGET}",
         ],
         ["Ray / local, 2 workers", f"{figures['ray_vs_local']:.3f}", ""],
+        ["peer: 2 independent processes", f"{figures['fps_2_processes']:.3f}", ""],
+        ["2 local workers / 2 independent processes", f"{figures['pool_vs_processes']:.3f}", ""],
         [
-            "CPU the workers got (1 / 2 / Ray), share of their cores",
+            "CPU the workers got (1 / 2 / Ray / peer), share of their cores",
             " / ".join(
-                f"{figures[f'cpu_share_{k}']:.2f}" for k in ("1_worker", "2_workers", "2_ray")
+                f"{figures[f'cpu_share_{k}']:.2f}"
+                for k in ("1_worker", "2_workers", "2_ray", "2_processes")
             ),
             "",
         ],
@@ -189,7 +261,9 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             "worker; workers warmed up before timing; the three configurations are timed in "
             f"turn {figures['repeats']} times and each figure is the best. CPU share = worker "
             f"CPU time / (workers × wall time) of that run: below 1, other work on the machine "
-            f"took the cores. The 1-worker run "
+            f"took the cores. Peer: two separate Python processes (no pool) each making every "
+            f"other frame, timed in the same turns: the scaling a pool could reach on the "
+            f"machine as it was. The 1-worker run "
             f"uses one worker process of the same kind. 1-minute load average at the end: "
             f"{os.getloadavg()[0]:.2f} (other work on the machine lowers the 2-worker figures)."
         )
