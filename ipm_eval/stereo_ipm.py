@@ -124,32 +124,31 @@ class SGBMConfig:
     disparity step inside one speckle, px. disp12_max_diff: left-right check, px (< 0 = off).
     pre_filter_cap: clip of the x-derivative pre-filter.
 
-    Defaults measured on one frame: the default scenario's IPM pair (1280 × 720) over the
-    half-full cart (level 0.9 m, tests/ipm_eval/test_stereo_ipm.py), 2 cores, OpenCV 5.1,
-    final cell statistic. SGBM ms (best of 4) / MAE over seen cells / coverage:
+    Defaults chosen from ``python -m benchmark ipm`` (benchmark/RESULTS.md, section
+    ``ipm``): three frames of the default scenario's IPM pair — the half-full cart, a pile
+    on the bare floor (120 s) and the cart heaped above its rim near the camera (300 s) —
+    over 640×360 / 960×540 / 1280×720, SGBM / SGBM_3WAY / HH4, numDisparities 32 / 64 /
+    128 (at 1280 px, scaled with the width) and blocks 3 / 5 / 7. At the camera's 1280×720
+    (2026-12-13, 2 cores, extractor ms / MAE over seen cells / coverage):
 
-    ==========  ====  ==================================  =========================
-    mode        nd    bs = 3 / 5 / 7 / 9: MAE cm           ms (bs = 3); coverage
-    ==========  ====  ==================================  =========================
-    SGBM_3WAY   32    0.44 / 0.44 / 0.50 / 0.48            46 ms; 0.85
-    SGBM_3WAY   64    0.42 / 0.45 / 0.50 / 0.49            62 ms; 0.84
-    SGBM_3WAY   128   0.43 / 0.47 / 0.51 / 0.53            93 ms; 0.79
-    SGBM        64    0.36 / 0.45 / 0.39 / 0.40            165 ms; 0.85
-    HH4         64    0.50 / 0.82 / 0.71 / 0.76            214 ms; 0.85
-    ==========  ====  ==================================  =========================
+    ==========  =====================================================
+    SGBM_3WAY   nd 32: 61–80 ms, 9.7–11.1 cm (the heaped frame's grain is nearer than
+                f·B/32 ≈ 1.9 m and reads 26 cm off); nd 64: 83–110 ms, 1.60–1.78 cm;
+                nd 128: 120–137 ms, 1.05–1.20 cm, coverage 0.64–0.65
+    SGBM        nd 64: 165–168 ms, 1.26–1.69 cm; nd 128: 260–268 ms, 1.09–1.16 cm
+    HH4         nd 64: 210–220 ms, 1.40–1.72 cm; nd 128: 324–349 ms, 1.07–1.27 cm
+    ==========  =====================================================
 
-    Without the texture filter 3WAY/64/3 reads 0.80 cm; without the left-right check
-    (``disp12_max_diff=-1``) 0.42 cm (the filter and the cell statistic already remove
-    what it would). Chosen SGBM_3WAY: 2.7 × faster than SGBM for 0.06 cm more MAE (far
-    below the 5 cm output step), and its 4 fixed stripes make it deterministic whatever the
-    thread count; block 3 (best MAE), 64 disparities: 32 px
-    would cover only Z ≥ f·B/32 ≈ 1.9 m, closer than grain heaped at the rim gets to the
-    camera (≈ 1.4 m, 43 px); 64 covers Z ≥ 0.93 m and loses fewer left columns than 128.
+    The Pareto front over (ms, MAE) among settings with coverage >= 0.6 holds, at
+    1280×720, only SGBM_3WAY with 128 disparities and block 5 (120 ms, 1.05 cm, 0.65):
+    the default. Its 4 fixed stripes also make it deterministic whatever the thread count.
+    The left-right check is ``disp12_max_diff`` = 1 px; the texture filter and the cell
+    statistic remove most of what it would.
     """
 
     mode: str = "SGBM_3WAY"
-    num_disparities: int = 64
-    block_size: int = 3
+    num_disparities: int = 128
+    block_size: int = 5
     min_disparity: int = 0
     P1: int = 0
     P2: int = 0
