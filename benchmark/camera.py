@@ -68,6 +68,7 @@ def _row(world: Any, spec: Any, size: tuple[int, int], raster: Any, repeats: int
 
     rng = np.random.default_rng(0)
     poisson, gaussian = imaging_with("poisson"), imaging_with("fast")
+    hybrid = imaging_with("hybrid")
     dirty = imaging_with("poisson", DUST_COUNT, RAIN_COUNT)
     dust = LensDust.sample(dirty.dust, (height, width), rng)
     rain = Raindrops.sample(dirty.rain, (height, width), rng)
@@ -80,6 +81,7 @@ def _row(world: Any, spec: Any, size: tuple[int, int], raster: Any, repeats: int
     row["ms_render_pair"] = _mean_ms(render_pair, repeats)
     row["ms_imaging_pair_poisson"] = _mean_ms(lambda: form_pair(poisson), repeats)
     row["ms_imaging_pair_fast"] = _mean_ms(lambda: form_pair(gaussian), repeats)
+    row["ms_imaging_pair_hybrid"] = _mean_ms(lambda: form_pair(hybrid), repeats)
     row["ms_imaging_pair_dust_rain"] = _mean_ms(
         lambda: form_pair(dirty, dust=dust, rain=rain), repeats
     )
@@ -112,6 +114,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         ("ms_render_pair", "render pair ms"),
         ("ms_imaging_pair_poisson", "imaging pair ms (Poisson)"),
         ("ms_imaging_pair_fast", "imaging pair ms (Gaussian)"),
+        ("ms_imaging_pair_hybrid", "imaging pair ms (hybrid)"),
         ("ms_imaging_pair_dust_rain", "imaging pair ms (dust+rain)"),
         ("ms_pair_clean", "total clean ms"),
         ("ms_pair_dust_rain", "total dust+rain ms"),
