@@ -44,8 +44,9 @@ QUICK_MODES = ("SGBM_3WAY",)
 #: depth range at every resolution).
 NUM_DISPARITIES = (32, 64, 128)
 BLOCK_SIZES = (3, 5, 7)
-#: The quick run's two settings: (numDisparities at the reference width, block size).
-QUICK_SETTINGS = ((64, 3), (64, 5))
+#: The quick run's settings besides the default: (numDisparities at the reference width,
+#: block size).
+QUICK_SETTINGS = ((64, 3),)
 REFERENCE_WIDTH_PX = 1280
 DEFAULT_RESOLUTION = (1280, 720)
 #: Timed runs per (setting, frame) of the extractor and of the raw compute, alternating;
@@ -233,10 +234,12 @@ def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
     repeats = QUICK_REPEATS if quick else REPEATS
     sizes = QUICK_RESOLUTIONS if quick else RESOLUTIONS
     modes = QUICK_MODES if quick else MODES
-    settings = (
-        QUICK_SETTINGS if quick else [(nd, bs) for nd in NUM_DISPARITIES for bs in BLOCK_SIZES]
-    )
     base = SGBMConfig()
+    settings = (
+        list(dict.fromkeys([(base.num_disparities, base.block_size), *QUICK_SETTINGS]))
+        if quick
+        else [(nd, bs) for nd in NUM_DISPARITIES for bs in BLOCK_SIZES]
+    )
     default_size = sizes[-1] if quick else DEFAULT_RESOLUTION
     default_key = (
         f"{default_size[0]}x{default_size[1]}",
