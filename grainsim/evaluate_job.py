@@ -34,7 +34,9 @@ from typing import Any
 import numpy as np
 
 from grainsim.errors import UsageError
+from ipm_eval.records import csv_cell, json_ready
 from scenes import Scenario, load_scenario
+from scenes.constants import BUSHEL_M3
 from scenes.world import CameraSpec, LidarMountSpec, Timeline, WorldState
 
 #: MAE above which an ``active`` frame is confidently wrong, m (issue 5: 15 cm).
@@ -102,32 +104,34 @@ def fill_state_times(scenario: Scenario, n: int) -> tuple[float, ...]:
     return tuple(round(start + (k + 0.5) * (stop - start) / n, 3) for k in range(n))
 
 
-def make_plan(
-    scenario: Scenario,
-    *,
-    states: int = DEFAULT_STATES,
-    conditions: Sequence[str] | None = None,
-    camera: str | None = None,
-    lidar: str | None = None,
-    resolution: tuple[int, int] | None = None,
-    p: int = DEFAULT_P,
-    q: int = DEFAULT_Q,
-) -> EvaluationPlan:
-    """Check the arguments against the scenario; raise UsageError naming the bad one."""
-    if not (isinstance(states, int) and 1 <= states <= 1000):
+def check_states(states: int) -> int:
+    """``--states``: an integer in [1, 1000]."""
+    if isinstance(states, bool) or not (isinstance(states, int) and 1 <= states <= 1000):
         raise UsageError(f"--states {states!r}: must be an integer in [1, 1000]")
-    names = list(CONDITIONS) if conditions is None else list(conditions)
+    return states
+
+
+def check_conditions(
+    conditions: Sequence[str] | None, default: Sequence[str]
+) -> tuple[Condition, ...]:
+    """``--conditions``: known names of :data:`CONDITIONS`, each once (``default`` when
+    None)."""
+    names = list(default) if conditions is None else list(conditions)
     unknown = [c for c in names if c not in CONDITIONS]
-    if unknown or not names:
+    if unknown or not names or len(set(names)) != len(names):
         raise UsageError(
-            f"--conditions {','.join(names)!r}: unknown condition(s) {unknown}; "
+            f"--conditions {','.join(names)!r}: unknown or repeated condition(s) {unknown}; "
             f"allowed: {', '.join(CONDITIONS)}"
         )
-    for name, v in (("--p", p), ("--q", q)):
-        if not (isinstance(v, int) and 0 <= v <= 32):
-            raise UsageError(f"{name} {v!r}: must be an integer in [0, 32] cells")
-    stereo = [c for c in scenario.cameras if c.baseline_m > 0.0]
+    return tuple(CONDITIONS[c] for c in names)
+
+
+def stereo_camera(
+    scenario: Scenario, camera: str | None, resolution: tuple[int, int] | None
+) -> CameraSpec:
+    """``--camera`` (default: the scenario's first stereo camera) at ``--resolution``."""
     if camera is None:
+        stereo = [c for c in scenario.cameras if c.baseline_m > 0.0]
         if not stereo:
             raise UsageError("the scenario has no stereo camera (a camera with baseline_m > 0)")
         spec = stereo[0]
@@ -140,6 +144,27 @@ def make_plan(
         if not (8 <= w <= 8192 and 8 <= h <= 8192):
             raise UsageError(f"--resolution {w}x{h}: width and height must be in [8, 8192] px")
         spec = dataclasses.replace(spec, width_px=w, height_px=h)
+    return spec
+
+
+def make_plan(
+    scenario: Scenario,
+    *,
+    states: int = DEFAULT_STATES,
+    conditions: Sequence[str] | None = None,
+    camera: str | None = None,
+    lidar: str | None = None,
+    resolution: tuple[int, int] | None = None,
+    p: int = DEFAULT_P,
+    q: int = DEFAULT_Q,
+) -> EvaluationPlan:
+    """Check the arguments against the scenario; raise UsageError naming the bad one."""
+    check_states(states)
+    chosen = check_conditions(conditions, list(CONDITIONS))
+    for name, v in (("--p", p), ("--q", q)):
+        if not (isinstance(v, int) and 0 <= v <= 32):
+            raise UsageError(f"{name} {v!r}: must be an integer in [0, 32] cells")
+    spec = stereo_camera(scenario, camera, resolution)
     mount = None
     if lidar is not None or scenario.lidars:
         by_name = {m.name: m for m in scenario.lidars}
@@ -152,7 +177,7 @@ def make_plan(
         spec,
         mount,
         fill_state_times(scenario, states),
-        tuple(CONDITIONS[c] for c in names),
+        chosen,
         p,
         q,
     )
@@ -192,12 +217,6 @@ class FrameRecord:
     ipm_ms: float
 
 
-def _nan_to_none(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
     """Run the plan: yields one :class:`FrameRecord` per stereo frame and, once per fill
     state with a LiDAR, a dict of the LiDAR pipeline's figures (key ``"lidar"``)."""
@@ -216,7 +235,7 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
         c.name: StereoCapturer(condition_camera(plan.camera, c), base_dir=base)
         for c in plan.conditions
     }
-    nominal_flow = max(s.unload.flow_m3s(t) for t in np.linspace(0.0, s.duration_s, 65))
+    nominal_flow = s.unload.flow_bu_s * BUSHEL_M3  # the auger's flow while it pours
     index = 0
     for k, t_s in enumerate(plan.times_s):
         world = timeline.world_at(t_s)
@@ -390,7 +409,7 @@ def run_evaluation(
         writer = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _csv_value(v) for k, v in row.items()})
+            writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
     written.append(frames_csv)
     if lidar:
         lidar_csv = out / "lidar.csv"
@@ -398,7 +417,7 @@ def run_evaluation(
             writer = csv.DictWriter(f, fieldnames=list(lidar[0]), lineterminator="\n")
             writer.writeheader()
             for row in lidar:
-                writer.writerow({k: _csv_value(v) for k, v in row.items()})
+                writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
         written.append(lidar_csv)
     for record in records:
         r = record.row
@@ -412,24 +431,10 @@ def run_evaluation(
     written.append(timing_path)
     summary_path = out / "summary.json"
     summary_path.write_text(
-        json.dumps(_json_ready(summary), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+        json.dumps(json_ready(summary), indent=2, sort_keys=True) + "\n", encoding="utf-8"
     )
     written.append(summary_path)
     return summary, written
-
-
-def _csv_value(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if not math.isfinite(v) else repr(round(v, 6))
-    return v
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, float):
-        return _nan_to_none(value)
-    return value
 
 
 def _cmd(args: argparse.Namespace) -> int:

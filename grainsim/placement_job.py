@@ -56,9 +56,12 @@ from grainsim.evaluate_job import (
     CONDITIONS,
     DEFAULT_STATES,
     Condition,
+    check_conditions,
+    check_states,
     condition_camera,
     condition_world,
     fill_state_times,
+    stereo_camera,
 )
 from grainsim.placement_spec import (
     Placement,
@@ -66,6 +69,7 @@ from grainsim.placement_spec import (
     default_placements,
     load_mounts,
 )
+from ipm_eval.records import csv_cell, json_ready
 from scenes import Scenario, load_scenario
 from scenes.world import CameraSpec, Timeline, WorldState
 
@@ -107,29 +111,9 @@ def make_plan(
     resolution: tuple[int, int] | None = None,
 ) -> PlacementPlan:
     """Check the arguments against the scenario; raise UsageError naming the bad one."""
-    if isinstance(states, bool) or not (isinstance(states, int) and 1 <= states <= 1000):
-        raise UsageError(f"--states {states!r}: must be an integer in [1, 1000]")
-    names = list(DEFAULT_CONDITIONS) if conditions is None else list(conditions)
-    unknown = [c for c in names if c not in CONDITIONS]
-    if unknown or not names or len(set(names)) != len(names):
-        raise UsageError(
-            f"--conditions {','.join(names)!r}: unknown or repeated condition(s) {unknown}; "
-            f"allowed: {', '.join(CONDITIONS)}"
-        )
-    stereo = [c for c in scenario.cameras if c.baseline_m > 0.0]
-    if camera is None:
-        if not stereo:
-            raise UsageError("the scenario has no stereo camera (a camera with baseline_m > 0)")
-        spec = stereo[0]
-    else:
-        spec = scenario.camera(camera)
-        if spec.baseline_m <= 0.0:
-            raise UsageError(f"--camera {camera!r}: not a stereo camera (baseline_m is 0)")
-    if resolution is not None:
-        w, h = resolution
-        if not (8 <= w <= 8192 and 8 <= h <= 8192):
-            raise UsageError(f"--resolution {w}x{h}: each side must be in [8, 8192] px")
-        spec = dataclasses.replace(spec, width_px=w, height_px=h)
+    check_states(states)
+    chosen_conditions = check_conditions(conditions, DEFAULT_CONDITIONS)
+    spec = stereo_camera(scenario, camera, resolution)
     chosen = default_placements() if placements is None else list(placements)
     check_placements(chosen, "placements")
     return PlacementPlan(
@@ -137,7 +121,7 @@ def make_plan(
         spec,
         tuple(chosen),
         fill_state_times(scenario, states),
-        tuple(CONDITIONS[c] for c in names),
+        chosen_conditions,
     )
 
 
@@ -545,22 +529,6 @@ def _pct(v: float) -> str:
     return "n/a" if not math.isfinite(v) else f"{v:.0%}"
 
 
-def _csv_value(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if not math.isfinite(v) else repr(round(v, 6))
-    return v
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, float):
-        return round(value, 6) if math.isfinite(value) else None
-    return value
-
-
 def write_study(
     plan: PlacementPlan, ranked: Sequence[PlacementResult], out: Path
 ) -> tuple[dict[str, Any], list[Path]]:
@@ -575,12 +543,12 @@ def write_study(
         writer = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _csv_value(v) for k, v in row.items()})
+            writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
     written.append(path)
     summary = summarise(plan, ranked)
     path = out / "summary.json"
     path.write_text(
-        json.dumps(_json_ready(summary), indent=2, sort_keys=True) + "\n", encoding="utf-8"
+        json.dumps(json_ready(summary, 6), indent=2, sort_keys=True) + "\n", encoding="utf-8"
     )
     written.append(path)
     for res in ranked:

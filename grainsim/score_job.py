@@ -91,6 +91,7 @@ import numpy as np
 
 from grainsim.errors import UsageError
 from grainsim.evaluate_job import CONFIDENTLY_WRONG_MAE_M, DEFAULT_P, DEFAULT_Q
+from ipm_eval.records import csv_cell, json_ready
 
 if TYPE_CHECKING:
     from grainsim.datasets import Dataset
@@ -212,7 +213,7 @@ class Scores:
             "problems": [asdict(p) for p in self.problems],
             "frames": self.frames,
         }
-        return json.dumps(_json_ready(doc), indent=1, allow_nan=False) + "\n"
+        return json.dumps(json_ready(doc), indent=1, allow_nan=False) + "\n"
 
     def to_csv(self) -> str:
         """The per-frame table as CSV (NaN as an empty cell, impact cells as ``(i, j)``)."""
@@ -220,7 +221,7 @@ class Scores:
         writer = csv.writer(buffer, lineterminator="\n")
         writer.writerow(FRAME_COLUMNS)
         for row in self.frames:
-            writer.writerow([_csv_value(row[c]) for c in FRAME_COLUMNS])
+            writer.writerow([csv_cell(row[c]) for c in FRAME_COLUMNS])
         return buffer.getvalue()
 
     def write(self, path: str | Path) -> tuple[Path, Path]:
@@ -633,26 +634,6 @@ def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> 
 
 
 # -- output ---------------------------------------------------------------------------------
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    return value
-
-
-def _csv_value(value: Any) -> Any:
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ""
-    if isinstance(value, tuple):
-        return f"({value[0]}, {value[1]})"
-    if value is None:
-        return ""
-    return value
 
 
 def _one_line(exc: BaseException) -> str:

@@ -41,6 +41,7 @@ from ipm_eval.ipm_output import IPMOutput, impact_cell_of
 from ipm_eval.metrics import neighbourhood_mae
 from ipm_eval.movement import BootGeometry, ClosedLoopMovement, OpenLoopMovement
 from ipm_eval.perception import Perception, PerceptionFrame, make_perception
+from ipm_eval.records import csv_cell, json_ready
 from scenes.constants import BUSHEL_M3
 from scenes.gnss import AntennaState, GnssPair
 from scenes.heightmap import IPM_GRID_SHAPE
@@ -86,7 +87,7 @@ class LoopResult:
         out.mkdir(parents=True, exist_ok=True)
         written = []
         path = out / "metrics.json"
-        path.write_text(json.dumps(_json_ready(self.metrics), indent=2) + "\n", encoding="utf-8")
+        path.write_text(json.dumps(json_ready(self.metrics), indent=2) + "\n", encoding="utf-8")
         written.append(path)
         path = out / "series.csv"
         with path.open("w", newline="", encoding="utf-8") as f:
@@ -94,32 +95,12 @@ class LoopResult:
             writer.writerow(SERIES_COLUMNS)
             n = len(self.series["t_s"])
             for k in range(n):
-                writer.writerow([_csv(self.series[c][k]) for c in SERIES_COLUMNS])
+                writer.writerow([csv_cell(self.series[c][k], 6) for c in SERIES_COLUMNS])
         written.append(path)
         from ipm_eval.loop_figures import write_figures
 
         written += write_figures(out, self)
         return written
-
-
-def _csv(v: Any) -> Any:
-    if isinstance(v, float):
-        return "" if not math.isfinite(v) else repr(round(v, 6))
-    if v is None:
-        return ""
-    return v
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, np.floating | np.integer):
-        return _json_ready(value.item())
-    return value
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from ipm_eval.records import json_ready
+
 #: NMAD scale: 1.4826 · median|e − median e| estimates σ for normal errors (DEM accuracy
 #: convention, Höhle & Höhle 2009; REFERENCE.md "Heightmap error conventions").
 NMAD_SCALE = 1.4826
@@ -33,20 +35,10 @@ KITTI_D1_ABS_PX = 3.0
 KITTI_D1_REL = 0.05
 
 
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, float):
-        return None if not math.isfinite(value) else value
-    if isinstance(value, tuple | list):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    return value
-
-
 class _AsDict:
     def as_dict(self) -> dict[str, Any]:
         """The fields as a JSON-ready dict: NaN/inf → None, tuples → lists."""
-        return _json_ready(asdict(self))  # type: ignore[call-overload]
+        return json_ready(asdict(self))  # type: ignore[call-overload,no-any-return]
 
 
 def _as_2d_pair(a: Any, b: Any, name_a: str, name_b: str) -> tuple[np.ndarray, np.ndarray]:

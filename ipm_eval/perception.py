@@ -145,7 +145,7 @@ class LidarBenchmarkPerception:
             impact = measured_impact_xy(
                 grid, frame.cart, boot[:3], frame.stream.exit_velocity_cart_mps
             )
-        return IPMOutput.from_heightmap(out.heightmap, frame.cart, "active", frame.t_s, impact)
+        return IPMOutput.from_heightmap(grid, frame.cart, "active", frame.t_s, impact)
 
 
 class PerceptionError(ValueError):

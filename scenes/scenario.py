@@ -96,7 +96,8 @@ class Scenario:
     lidars: tuple[LidarMountSpec, ...] = ()
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     perception: PerceptionSpec = field(default_factory=PerceptionSpec)
-    source: str = ""
+    #: The file the scenario was read from (set by :func:`load_scenario`, not a file key).
+    source: str = field(default="", metadata={"in_file": False})
 
     def camera(self, name: str | None = None) -> CameraSpec:
         """The camera called ``name`` (the first camera when None)."""
@@ -341,7 +342,6 @@ def load_scenario(path_or_preset_name: str | Path) -> Scenario:
     path = _resolve_path(path_or_preset_name)
     merged = _Merged()
     _merge_file(path, merged, ())
-    merged.data.pop("source", None)
     scenario = _build(Scenario, merged.data, "", merged)
     return dataclasses.replace(scenario, source=str(path))
 
@@ -360,9 +360,7 @@ def _build(cls: type, raw: Any, prefix: str, merged: _Merged) -> Any:
     if not isinstance(raw, Mapping):
         _fail(merged, where, raw, f"expected a mapping of {cls.__name__} fields")
     hints = typing.get_type_hints(cls)
-    fields = {
-        f.name: f for f in dataclasses.fields(cls) if cls is not Scenario or f.name != "source"
-    }
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("in_file", True)}
     for key in raw:
         if key not in fields:
             hint = difflib.get_close_matches(str(key), list(fields), n=1)

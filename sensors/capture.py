@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from render.geometry import SceneGeometry
-from render.lights import light_rig
+from render.lights import LightRig, light_rig
 from render.meshes import build_scene, update_scene
 from render.raster import Rasterizer
 from scenes.world import CameraSpec, WorldState
@@ -62,11 +62,11 @@ class StereoCapture:
     disparity_px: np.ndarray | None = None
 
 
-def sun_on_lens(world: WorldState, T_world_cam: np.ndarray) -> np.ndarray:
+def sun_on_lens(rig: LightRig, T_world_cam: np.ndarray) -> np.ndarray:
     """(3,) float64 direct sunlight falling on a lens at pose ``T_world_cam``, renderer
-    units: the sun's irradiance times the cosine between the optical axis and the sun
-    (zero when the sun is behind the lens, below the horizon, or off)."""
-    rig = light_rig(world)
+    units: the sun's irradiance in ``rig`` (:func:`render.light_rig` of the world) times
+    the cosine between the optical axis and the sun (zero when the sun is behind the
+    lens, below the horizon, or off)."""
     sun = np.asarray(rig.sun_rgb, dtype=np.float64)
     axis = np.asarray(T_world_cam, dtype=np.float64)[:3, 2]
     cos = float(axis @ np.asarray(rig.sun_direction_world, dtype=np.float64))
@@ -175,6 +175,7 @@ class StereoCapturer:
             update_scene(self._scene, world)
         want_depth = "depth" in truth or "disparity" in truth
         dust, rain = self._lens(world.t_s, rng)
+        lights = light_rig(world)  # one rig for both views and the sun on both lenses
         images, exposures, depths = [], [], []
         labels = None
         for i, cam in enumerate(cameras):
@@ -188,13 +189,15 @@ class StereoCapturer:
                 roi = cart_roi_mask(world, cam)
                 if roi is None or not roi.any():
                     roi = np.ones(self.shape, dtype=bool)
-            rendered = self._raster.render(world, cam, tuple(outputs), scene=self._scene)
+            rendered = self._raster.render(
+                world, cam, tuple(outputs), scene=self._scene, lights=lights
+            )
             formed = form_image(
                 rendered["rgb"],
                 self.spec.imaging,
                 rng,
                 roi_mask=roi,
-                sun_radiance_in_view=sun_on_lens(world, cam.T_world_cam),
+                sun_radiance_in_view=sun_on_lens(lights, cam.T_world_cam),
                 dust=None if dust is None else dust[i],
                 rain=None if rain is None else rain[i],
             )

@@ -42,7 +42,8 @@ def test_fill_states_are_the_middles_of_equal_slices_of_the_unload() -> None:
     ("kwargs", "match"),
     [
         ({"states": 0}, "--states"),
-        ({"conditions": ["day", "night"]}, "unknown condition"),
+        ({"conditions": ["day", "night"]}, "unknown or repeated condition"),
+        ({"conditions": ["night", "night"]}, "unknown or repeated condition"),
         ({"camera": "chase"}, "not a stereo camera"),
         ({"camera": "nope"}, "nope"),
         ({"lidar": "roof"}, "unknown LiDAR"),

@@ -184,3 +184,16 @@ def test_cart_presets_hold_their_capacity_class(tmp_path, name):
     )
     struck_m3 = float(np.mean(cart.depth_m - cart.floor_z(x, y))) * cart.length_m * cart.width_m
     assert abs(struck_m3 / BUSHEL_M3 / cart.capacity_bu - 1.0) < 0.15, struck_m3 / BUSHEL_M3
+
+
+def test_source_is_not_a_file_key(tmp_path) -> None:
+    """``source`` records where a scenario came from; a file cannot set it."""
+    import pytest
+
+    from scenes import ScenarioError, load_scenario
+
+    path = tmp_path / "s.yaml"
+    path.write_text("extends: default\nsource: elsewhere.yaml\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"source = 'elsewhere\.yaml': unknown key"):
+        load_scenario(path)
+    assert load_scenario("default").source.endswith("default.yaml")
