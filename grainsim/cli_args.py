@@ -4,6 +4,7 @@ one line naming the option, the value and what is allowed."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from grainsim.errors import UsageError
 
@@ -36,3 +37,26 @@ def rerun_file(path: str | Path | None) -> Path | None:
     if not str(path).endswith(".rrd"):
         raise UsageError(f"--rerun {path}: expected a .rrd file name")
     return Path(path)
+
+
+def add_executor_arguments(parser: Any) -> None:
+    """``--workers K`` and ``--ray auto|ADDRESS`` (see :func:`executor_choice`)."""
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default 1)"
+    )
+    parser.add_argument(
+        "--ray",
+        metavar="auto|ADDRESS",
+        help="run frames as Ray tasks (needs pip install 'grainsim[ray]')",
+    )
+
+
+def executor_choice(workers: int | None, ray: str | None) -> int:
+    """The number of local workers (1 by default); ``--workers`` and ``--ray`` exclude each
+    other."""
+    if ray is not None and workers is not None:
+        raise UsageError("--workers and --ray exclude each other (Ray schedules its own workers)")
+    n = 1 if workers is None else workers
+    if n < 1:
+        raise UsageError(f"--workers {n}: must be an integer >= 1")
+    return n

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from grainsim import report
+from grainsim.cli_args import add_executor_arguments
 from grainsim.dataset_frame import (
     LIDAR_METHODS,
     SENSORS,
@@ -386,13 +387,10 @@ def _threads_per_worker(workers: int, ray: str | None) -> int:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    if args.ray is not None and args.workers is not None:
-        raise UsageError("--workers and --ray exclude each other (Ray schedules its own workers)")
-    workers = 1 if args.workers is None else args.workers
-    if workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {workers}")
-    if args.rerun is not None and not str(args.rerun).endswith(".rrd"):
-        raise UsageError(f"--rerun {args.rerun}: must name a .rrd file")
+    from grainsim.cli_args import executor_choice, rerun_file
+
+    workers = executor_choice(args.workers, args.ray)
+    rerun_file(args.rerun)
     scenario = load_scenario(args.scenario)
     spec = load_randomize(args.randomize)
     sensors = (
@@ -450,12 +448,7 @@ def add_parser(subparsers: Any) -> None:
         help="comma-separated: stereo, lidar (default: every sensor the scenario has)",
     )
     p.add_argument("--lidar-method", choices=LIDAR_METHODS, default="raycast")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
-    p.add_argument(
-        "--ray",
-        metavar="auto|ADDRESS",
-        help="run frames as Ray tasks (needs pip install 'grainsim[ray]')",
-    )
+    add_executor_arguments(p)
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="skip frames already complete")
     mode.add_argument("--overwrite", action="store_true", help="replace a dataset in --out")

@@ -382,6 +382,16 @@ def _error_figure(path: Path, record: FrameRecord) -> None:
     plt.close(fig)
 
 
+def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """One CSV row per dict (the first dict's keys are the columns)."""
+    with path.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
+    return path
+
+
 def run_evaluation(
     plan: EvaluationPlan, out: Path, *, quiet: bool = True
 ) -> tuple[dict[str, Any], list[Path]]:
@@ -404,21 +414,9 @@ def run_evaluation(
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     written = []
-    frames_csv = out / "frames.csv"
-    with frames_csv.open("w", newline="", encoding="utf-8") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
-    written.append(frames_csv)
+    written.append(_write_csv(out / "frames.csv", rows))
     if lidar:
-        lidar_csv = out / "lidar.csv"
-        with lidar_csv.open("w", newline="", encoding="utf-8") as f:
-            writer = csv.DictWriter(f, fieldnames=list(lidar[0]), lineterminator="\n")
-            writer.writeheader()
-            for row in lidar:
-                writer.writerow({k: csv_cell(v, 6) for k, v in row.items()})
-        written.append(lidar_csv)
+        written.append(_write_csv(out / "lidar.csv", lidar))
     for record in records:
         r = record.row
         path = out / "figures" / f"frame_{r['frame']:04d}_{r['condition']}.png"

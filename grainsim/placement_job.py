@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from grainsim.cli_args import add_executor_arguments
 from grainsim.errors import UsageError
 from grainsim.evaluate_job import (
     CONDITIONS,
@@ -593,15 +594,11 @@ def write_rerun(path: Path, plan: PlacementPlan, ranked: Sequence[PlacementResul
 
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
-    from grainsim.cli_args import output_dir, rerun_file, resolution
+    from grainsim.cli_args import executor_choice, output_dir, rerun_file, resolution
 
     out = output_dir(args.out)
     rerun_file(args.rerun)
-    if args.ray is not None and args.workers is not None:
-        raise UsageError("--workers and --ray exclude each other (Ray schedules its own workers)")
-    workers = 1 if args.workers is None else args.workers
-    if workers < 1:
-        raise UsageError(f"--workers {workers}: must be an integer >= 1")
+    workers = executor_choice(args.workers, args.ray)
     if args.top < 1:
         raise UsageError(f"--top {args.top}: must be an integer >= 1")
     placements = None if args.mounts is None else load_mounts(args.mounts)
@@ -676,12 +673,7 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--camera", default=None, help="stereo camera (default: the first one)")
     p.add_argument("--resolution", default=None, help="WIDTHxHEIGHT (default: the camera's)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default 1)")
-    p.add_argument(
-        "--ray",
-        metavar="auto|ADDRESS",
-        help="run frames as Ray tasks (needs pip install 'grainsim[ray]')",
-    )
+    add_executor_arguments(p)
     p.add_argument("--top", type=int, default=10, help="rows of the final table (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--rerun", metavar="FILE.rrd", help="also write a rerun recording")
