@@ -7,7 +7,10 @@ Pipeline of :meth:`StereoIPM.process` (DESIGN.md, "Evaluation"):
    :attr:`StereoIPM.dark_mean_grey`) nor saturated (the :attr:`StereoIPM.saturated_percentile`
    percentile at or above :attr:`StereoIPM.saturated_grey`); no opening in view means the
    cart is out of view. Each gives status ``not_ready`` and an empty grid.
-2. **Disparity.** ``cv2.StereoSGBM`` on the grey pair with :class:`SGBMConfig`. The
+2. **Disparity.** ``cv2.StereoSGBM`` on the grey pair with :class:`SGBMConfig`, over the
+   window SGBM needs for the opening (:func:`sgbm_window`: the opening's bounding box
+   grown by :data:`SGBM_WINDOW_PAD_PX`, and to the left by the search range); pixels
+   outside it get no disparity. The
    left-right consistency check is OpenCV's own ``disp12MaxDiff``: SGBM derives the
    right-image disparity from the same aggregated cost volume (the minimum over the left
    pixels mapping to each right pixel) and invalidates a left pixel whose right match
@@ -103,6 +106,13 @@ MIN_VALID_SHARE = 0.2
 #: guesses propagated by the smoothness term. Chosen 3.0, between the two.
 TEXTURE_WINDOW_PX = 7
 MIN_TEXTURE_GREY = 3.0
+#: Context kept around the opening's bounding box when SGBM runs on a window of the pair,
+#: px. Chosen: more than the 5 px block and the speckle filter's reach at the default;
+#: measured on the three frames of ``python -m benchmark ipm`` at 1280 × 720, a wider
+#: window (32 or 64 px) changes neither the share of the opening's disparities equal to
+#: the whole-image ones (86 %, 71 %, 86 % at 16 px: SGBM_3WAY's 4 fixed stripes move with
+#: the window's height, so ambiguous matches differ anyway) nor the MAE.
+SGBM_WINDOW_PAD_PX = 16
 #: Fixed-point bits of the opening polygon's vertices (cv2.fillConvexPoly ``shift``).
 POLYGON_SHIFT = 8
 POLYGON_SUBPIXELS = 1 << POLYGON_SHIFT
@@ -247,6 +257,38 @@ def disparity_from_raw(raw: np.ndarray, config: SGBMConfig) -> np.ndarray:
 def blind_columns(config: SGBMConfig) -> int:
     """Leftmost columns without a disparity: minDisparity + numDisparities (≥ 0)."""
     return max(0, config.min_disparity + config.num_disparities)
+
+
+def sgbm_window(
+    mask: np.ndarray, config: SGBMConfig, pad_px: int = SGBM_WINDOW_PAD_PX
+) -> tuple[slice, slice] | None:
+    """(rows, columns) of the part of the pair SGBM needs for the left pixels of ``mask``
+    ((H, W) bool): their bounding box grown by ``pad_px`` on every side and, to the
+    left, by the :func:`blind_columns` SGBM cannot match, clipped to the image; None when
+    ``mask`` is empty. Within the window the pixels of ``mask`` are matched over the whole
+    search range, as on the whole image (those nearer the image's left edge than the
+    search range stay blind in both)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if len(rows) == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    v0, v1 = max(0, int(rows[0]) - pad_px), min(h, int(rows[-1]) + pad_px + 1)
+    u0 = max(0, int(cols[0]) - pad_px - blind_columns(config))
+    u1 = min(w, int(cols[-1]) + pad_px + 1)
+    return slice(v0, v1), slice(u0, u1)
+
+
+def windowed_disparity(
+    left: np.ndarray, right: np.ndarray, window: tuple[slice, slice], config: SGBMConfig
+) -> np.ndarray:
+    """SGBM's raw (H, W) int16 output (1/16 px) of the grey pair over ``window`` only;
+    outside it SGBM's invalid value, (minDisparity − 1)·16."""
+    raw = np.full(left.shape, (config.min_disparity - 1) * 16, dtype=np.int16)
+    raw[window] = config.matcher().compute(
+        np.ascontiguousarray(left[window]), np.ascontiguousarray(right[window])
+    )
+    return raw
 
 
 def textured(
@@ -459,7 +501,9 @@ class StereoIPM:
         if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
             return StereoIPMResult(empty, "saturated", 0.0, 0)
 
-        raw = self.config.matcher().compute(left, right)
+        window = sgbm_window(opening, self.config)
+        assert window is not None  # the opening is not empty
+        raw = windowed_disparity(left, right, window, self.config)
         keep = textured_within(left, opening, self.min_texture_grey)
         min_raw = self.config.min_disparity * 16
         if min_raw > 0:

@@ -11,6 +11,9 @@ The pipeline, each step a function of its own module:
 4. tone: the raw values through the sRGB (or linear) curve to 8 bits
    (:func:`sensors.exposure.tone_map`).
 
+Steps 3 and 4 are one compiled pass (:mod:`sensors.sensor_kernel`) unless shot noise is
+drawn exactly (``shot_noise: poisson``), which numpy's Poisson sampler does.
+
 Fog is not here: the renderer draws it.
 """
 
@@ -25,6 +28,7 @@ from sensors.exposure import check_radiance, exposure_time, tone_map
 from sensors.lens_dust import LensDust
 from sensors.noise import digitize, expected_electrons, sample_electrons
 from sensors.rain import Raindrops
+from sensors.sensor_kernel import expose
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,8 +84,11 @@ def form_image(
     if dust is not None:
         scene = dust.apply(scene, sun_radiance_in_view)
     t = exposure_time(scene, spec.exposure, spec.noise, roi_mask)
-    expected_e = expected_electrons(scene, t, spec.noise)
-    signal_e = np.minimum(expected_e, np.float32(spec.noise.full_well_e))
-    raw = digitize(sample_electrons(expected_e, spec.noise, rng), spec.noise)
-    image = tone_map(raw, spec.noise.bit_depth, spec.exposure.tone)
+    if spec.noise.enabled and spec.noise.shot_noise == "poisson":
+        expected_e = expected_electrons(scene, t, spec.noise)
+        signal_e = np.minimum(expected_e, np.float32(spec.noise.full_well_e))
+        raw = digitize(sample_electrons(expected_e, spec.noise, rng), spec.noise)
+        image = tone_map(raw, spec.noise.bit_depth, spec.exposure.tone)
+    else:
+        image, signal_e = expose(scene, t, spec.noise, spec.exposure.tone, rng)
     return ImageResult(image=image, exposure_s=t, signal_e=signal_e)

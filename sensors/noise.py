@@ -46,7 +46,7 @@ def gain_dn_per_e(spec: NoiseSpec) -> float:
 POISSON_BELOW_E = 30.0
 
 
-def _charge_ceiling_e(spec: NoiseSpec) -> float:
+def charge_ceiling_e(spec: NoiseSpec) -> float:
     """Largest expected charge kept, e⁻: far enough above the full well that no noise draw
     from it can fall back below the well (> 20 σ), yet finite for any radiance (chosen)."""
     return 2.0 * (spec.full_well_e + 10.0 * spec.read_noise_e) + 1000.0
@@ -73,7 +73,7 @@ def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np
     return out[:n].reshape(shape)
 
 
-def _check_exposure(exposure_s: float) -> float:
+def check_exposure(exposure_s: float) -> float:
     t = float(exposure_s)
     if not (math.isfinite(t) and t > 0.0):
         raise ValueError(f"exposure_s must be a finite positive time in s, got {exposure_s!r}")
@@ -88,12 +88,12 @@ def expected_electrons(radiance: np.ndarray, exposure_s: float, spec: NoiseSpec)
     capped at a finite ceiling well above it, so huge or infinite radiance stays finite.
     """
     arr = check_radiance(radiance)
-    t = _check_exposure(exposure_s)
+    t = check_exposure(exposure_s)
     scale = np.float32(spec.quantum_efficiency * spec.photons_per_radiance_s * t)
     with np.errstate(over="ignore"):  # overflow to +inf is capped just below
         lam = arr * scale
         lam += np.float32(spec.dark_current_e_s * t)
-    np.minimum(lam, np.float32(_charge_ceiling_e(spec)), out=lam)
+    np.minimum(lam, np.float32(charge_ceiling_e(spec)), out=lam)
     return lam
 
 
@@ -109,7 +109,7 @@ def sample_electrons(
     """
     lam = np.asarray(expected_e, dtype=np.float32)
     full_well = np.float32(spec.full_well_e)
-    ceiling = np.float32(_charge_ceiling_e(spec))
+    ceiling = np.float32(charge_ceiling_e(spec))
     if lam.size:
         lowest = float(lam.min())
         if not lowest >= 0.0:

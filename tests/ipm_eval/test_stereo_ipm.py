@@ -15,7 +15,15 @@ import pytest
 
 from ipm_eval.ipm_output import IPMOutput
 from ipm_eval.metrics import heightmap_errors
-from ipm_eval.stereo_ipm import SGBMConfig, StereoIPM, StereoIPMResult, disparity_px
+from ipm_eval.stereo_ipm import (
+    SGBMConfig,
+    StereoIPM,
+    StereoIPMResult,
+    disparity_from_raw,
+    disparity_px,
+    sgbm_window,
+    windowed_disparity,
+)
 from scenes.heightmap import IPM_GRID_SHAPE
 
 #: The issue's targets: MAE over seen cells, m, and coverage of the cart's cells.
@@ -41,6 +49,34 @@ def test_sgbm_recovers_a_known_shift_of_a_random_texture() -> None:
     err = np.abs(d[valid] - 21.0)
     assert np.median(err) <= 1.0 / 16.0  # SGBM's output step
     assert np.mean(err <= 0.25) > 0.99  # its parabola sub-pixel fit on an integer shift
+
+
+def test_sgbm_on_the_opening_window_matches_the_whole_image() -> None:
+    """The window holds the mask's box, its pad, and the search range to its left: a known
+    shift is recovered inside the mask as on the whole image; the whole image as window is
+    the whole-image call, bit for bit; outside the window nothing is valid."""
+    rng = np.random.default_rng(1)
+    texture = rng.integers(0, 256, (240, 660), dtype=np.uint8)
+    left = np.ascontiguousarray(texture[:, :-21])
+    right = np.ascontiguousarray(texture[:, 21:])
+    config = SGBMConfig()
+    mask = np.zeros(left.shape, dtype=bool)
+    mask[100:150, 300:420] = True
+    window = sgbm_window(mask, config, pad_px=16)
+    assert window == (slice(84, 166), slice(300 - 16 - config.num_disparities, 436))
+    raw = windowed_disparity(left, right, window, config)
+    d = disparity_from_raw(raw, config)
+    assert np.isnan(np.delete(d, np.s_[84:166], axis=0)).all()
+    err = np.abs(d[mask] - 21.0)
+    assert np.mean(err <= 0.25) > 0.99
+    whole = (slice(0, left.shape[0]), slice(0, left.shape[1]))
+    np.testing.assert_array_equal(
+        windowed_disparity(left, right, whole, config), config.matcher().compute(left, right)
+    )
+    near_edge = np.zeros_like(mask)
+    near_edge[10:20, 5:30] = True  # clipped to the image: the same blind strip as before
+    assert sgbm_window(near_edge, config) == (slice(0, 36), slice(0, 46))
+    assert sgbm_window(np.zeros_like(mask), config) is None
 
 
 def test_cell_statistic_ignores_a_stream_above_the_surface() -> None:
