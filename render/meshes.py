@@ -163,6 +163,11 @@ def _box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
 
 # -- updaters: world -> (vertices, normals) of one part ---------------------------------------
 
+#: The auger is rebuilt when its pivot or boot moves this far in the combine frame, m
+#: (chosen: far below a pixel at any range the cameras see it from; float64 rounding of
+#: the frame change is ~1e-13 m).
+AUGER_REBUILD_M = 1e-9
+
 Arrays = tuple[np.ndarray, np.ndarray]
 
 
@@ -180,11 +185,31 @@ class _Rigid:
 
 
 class _Auger:
+    """The auger tube and its vertical spout. While the combine stands upright (its z axis
+    is the world's, so the spout stays vertical) the auger is built in the combine frame
+    and moved with it, rebuilt only when the pivot, the boot or the tube radius move in
+    that frame (to :data:`AUGER_REBUILD_M`); otherwise it is built in the world frame."""
+
+    def __init__(self) -> None:
+        self._key: tuple[float, ...] | None = None
+        self._local: Arrays | None = None
+
     def __call__(self, world: WorldState) -> Arrays:
-        part = vehicles.auger_part(
-            world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
-        )
-        return part.vertices, part.normals
+        T = np.asarray(world.T_world_combine, dtype=np.float64)
+        radius = float(world.combine.auger_tube_radius_m)
+        pivot = np.asarray(world.auger_pivot_world_m, dtype=np.float64)
+        boot = np.asarray(world.boot_world_m, dtype=np.float64)
+        if not np.array_equal(T[:3, 2], [0.0, 0.0, 1.0]):
+            part = vehicles.auger_part(pivot, boot, radius)
+            return part.vertices, part.normals
+        R, t = T[:3, :3], T[:3, 3]
+        pivot_local, boot_local = (pivot - t) @ R, (boot - t) @ R
+        key = (*np.round(np.concatenate([pivot_local, boot_local]) / AUGER_REBUILD_M), radius)
+        if key != self._key or self._local is None:
+            part = vehicles.auger_part(pivot_local, boot_local, radius)
+            self._key, self._local = key, (part.vertices, part.normals)
+        vertices, normals = self._local
+        return transform_points(T, vertices), _rotate(T, normals)
 
 
 def _snap(world: WorldState) -> tuple[int, int]:

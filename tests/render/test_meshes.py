@@ -442,6 +442,26 @@ def test_update_changes_only_what_moved(world):
         )
 
 
+def test_auger_moved_with_the_combine_equals_the_auger_built_in_place(world):
+    """The auger is kept in the combine frame and moved with it; a boot that swings in
+    that frame, or a combine that rolls (the spout stays vertical), rebuilds it."""
+    scene = build_scene(world)
+
+    def expected(w: WorldState) -> np.ndarray:
+        r = w.combine.auger_tube_radius_m
+        return vehicles.auger_part(w.auger_pivot_world_m, w.boot_world_m, r).vertices
+
+    later = _advance(world, 3.0)
+    swung = dataclasses.replace(later, boot_world_m=later.boot_world_m + np.array([0.3, -0.2, 0.1]))
+    roll = np.eye(4)
+    roll[:3, :3] = vehicles.rpy_matrix((4.0, 0.0, 0.0))
+    rolled = dataclasses.replace(later, T_world_combine=later.T_world_combine @ roll)
+    for w in (later, swung, rolled, later):
+        update_scene(scene, w)
+        auger = scene.part("auger")
+        np.testing.assert_allclose(auger.vertices, expected(w), rtol=0, atol=1e-5)
+
+
 def test_ground_window_follows_the_combine_by_whole_tiles(world):
     w0 = world
     scene = build_scene(w0)
