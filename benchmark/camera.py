@@ -4,7 +4,11 @@ The default scene at t = 100 s seen by the scenario's IPM stereo rig at 640×360
 1280×720: rendering both views (colour), then forming both images with a clean lens
 (Poisson and Gaussian shot noise), and with dust (10,000 small particles, the seed's
 Fig. 3.30d) plus raindrops on the lens. Each figure is the mean over a few pairs after a
-warm-up pair; the stages are timed separately and summed.
+warm-up pair; the stages are timed separately and summed. Peers in the same run: the pair
+rendered as two ``render`` calls against one ``render_views`` call (one shared shadow
+map, the second view drawn while the first is rasterised), and the hybrid sensor (charge,
+noise, ADC, tone curve) as numpy's separate steps against the compiled pass of
+``form_image`` (which also meters the exposure).
 """
 
 from __future__ import annotations
@@ -41,8 +45,10 @@ def _mean_ms(fn: Any, repeats: int) -> float:
 def _row(world: Any, spec: Any, size: tuple[int, int], raster: Any, repeats: int) -> dict:
     """Figures of one resolution."""
     from render import build_scene
+    from sensors.exposure import tone_map
     from sensors.imaging import form_image
     from sensors.lens_dust import LensDust
+    from sensors.noise import digitize, expected_electrons, sample_electrons
     from sensors.rain import Raindrops
     from sensors.stereo import StereoCamera
 
@@ -56,6 +62,11 @@ def _row(world: Any, spec: Any, size: tuple[int, int], raster: Any, repeats: int
     def render_pair() -> None:
         for name, cam in cameras.items():
             views[name] = raster.render(world, cam, ("rgb",), scene=scene)["rgb"]
+
+    def render_views() -> None:
+        pair = raster.render_views(world, list(cameras.values()), [("rgb",)] * 2, scene=scene)
+        for name, out in zip(cameras, pair, strict=True):
+            views[name] = out["rgb"]
 
     def imaging_with(shot: str, dust: int = 0, rain: int = 0) -> Any:
         base = sized.imaging
@@ -77,8 +88,19 @@ def _row(world: Any, spec: Any, size: tuple[int, int], raster: Any, repeats: int
         for name in cameras:
             form_image(views[name], imaging, rng, **lens)
 
+    def numpy_pair(imaging: Any) -> None:
+        """The hybrid sensor step by step in numpy (sensors.noise): the compiled pass's
+        peer."""
+        for name in cameras:
+            noise = imaging.noise
+            lam = expected_electrons(views[name], sized.imaging.exposure.exposure_s, noise)
+            raw = digitize(sample_electrons(lam, noise, rng), noise)
+            tone_map(raw, noise.bit_depth, imaging.exposure.tone)
+
     row: dict[str, Any] = {"resolution": f"{width}x{height}"}
-    row["ms_render_pair"] = _mean_ms(render_pair, repeats)
+    row["ms_render_pair_separately"] = _mean_ms(render_pair, repeats)
+    row["ms_render_pair"] = _mean_ms(render_views, repeats)
+    row["ms_sensor_pair_hybrid_numpy"] = _mean_ms(lambda: numpy_pair(hybrid), repeats)
     row["ms_imaging_pair_poisson"] = _mean_ms(lambda: form_pair(poisson), repeats)
     row["ms_imaging_pair_fast"] = _mean_ms(lambda: form_pair(gaussian), repeats)
     row["ms_imaging_pair_hybrid"] = _mean_ms(lambda: form_pair(hybrid), repeats)
@@ -111,10 +133,12 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     figures = run(bool(args.quick))
     columns = [
         ("resolution", "resolution"),
-        ("ms_render_pair", "render pair ms"),
+        ("ms_render_pair_separately", "render 2 views ms"),
+        ("ms_render_pair", "render pair ms (render_views)"),
         ("ms_imaging_pair_poisson", "imaging pair ms (Poisson)"),
         ("ms_imaging_pair_fast", "imaging pair ms (Gaussian)"),
         ("ms_imaging_pair_hybrid", "imaging pair ms (hybrid)"),
+        ("ms_sensor_pair_hybrid_numpy", "hybrid sensor pair ms, numpy steps"),
         ("ms_imaging_pair_dust_rain", "imaging pair ms (dust+rain)"),
         ("ms_pair_clean", "total clean ms"),
         ("ms_pair_dust_rain", "total dust+rain ms"),

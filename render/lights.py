@@ -30,6 +30,7 @@ over :func:`visible_region_points`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -454,11 +455,25 @@ class ShadowFit:
 
     ``clip_from_rel``: (4, 4) float64, rel → light clip space. ``texel_m``: world size of
     one texel (the larger side). ``depth_range_m``: world depth the map spans.
+    ``anchor_world_m``: (3,) the camera position rel is relative to (None: not recorded).
     """
 
     clip_from_rel: np.ndarray
     texel_m: float
     depth_range_m: float
+    anchor_world_m: np.ndarray | None = None
+
+    def seen_from(self, cam_pos_world_m: np.ndarray) -> ShadowFit:
+        """The same projection in coordinates relative to another camera position (3,)
+        m: rel' = rel − (cam − anchor). Itself when that is the anchor (or none is set)."""
+        cam = np.asarray(cam_pos_world_m, dtype=np.float64)
+        if self.anchor_world_m is None or np.array_equal(cam, self.anchor_world_m):
+            return self
+        shift = np.eye(4)
+        shift[:3, 3] = cam - self.anchor_world_m
+        return dataclasses.replace(
+            self, clip_from_rel=self.clip_from_rel @ shift, anchor_world_m=cam
+        )
 
 
 def fit_sun_shadow(

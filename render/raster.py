@@ -6,8 +6,9 @@ lit by a :class:`~render.lights.LightRig` (from the world's lighting by default)
 
 Formats
 -------
-One framebuffer object per image size (reused; the :data:`MAX_TARGETS` most recent sizes
-are kept), read back into preallocated arrays:
+One framebuffer object per image size and view of a :meth:`Rasterizer.render_views` call
+(reused; the :data:`MAX_TARGETS` most recent are kept), read back into preallocated
+arrays:
 
 ==============  =======================  ================================================
 attachment      format                   content
@@ -33,7 +34,8 @@ Passes
 ------
 1. Sun shadow map (only with ``"rgb"``, a sun above the horizon and ``rig.shadows``):
    orthographic along the sun, fitted each frame to the part of the scene's bounding box
-   the camera sees within :data:`SHADOW_DISTANCE_M` (the smallest square over rotations
+   the camera sees (every camera of a :meth:`Rasterizer.render_views` call, which share
+   the map) within :data:`SHADOW_DISTANCE_M` (the smallest square over rotations
    about the sun axis), ``GL_DEPTH_COMPONENT32F`` of :data:`SHADOW_MAP_PX`² texels (2.2 cm
    for the default IPM camera), hardware 2 × 2 bilinear PCF, slope-scaled bias
    (``glPolygonOffset`` in the pass and a receiver bias of 1 + 1.5·tan θ texels).
@@ -54,6 +56,7 @@ the same bytes, in any process and with any llvmpipe thread count.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -106,8 +109,9 @@ SHADOW_DISTANCE_M = 40.0
 #: Slope-scaled depth offset of the shadow pass (glPolygonOffset factor, units).
 SHADOW_POLYGON_OFFSET = (1.5, 2.0)
 
-#: Image sizes whose framebuffers are kept (least recently used ones are freed).
-MAX_TARGETS = 4
+#: Framebuffers kept, one per image size and view slot (least recently used ones are
+#: freed; chosen: a stereo pair and a LiDAR's images at two sizes).
+MAX_TARGETS = 6
 
 #: Shadow-map coordinates from light clip space: [-1, 1]³ → [0, 1]³.
 _CLIP_TO_UNIT = np.array(
@@ -258,7 +262,7 @@ class Rasterizer:
         self._ctx: GLContext | None = None
         self._programs: dict[tuple[str, shaders.LitFeatures | None], Program] = {}
         self._meshes = MeshBufferCache()
-        self._targets: OrderedDict[tuple[int, int], RenderTarget] = OrderedDict()
+        self._targets: OrderedDict[tuple[int, int, int], RenderTarget] = OrderedDict()
         self._shadow_map: ShadowMap | None = None
         self._empty_vao = 0
 
@@ -305,7 +309,39 @@ class Rasterizer:
             ``labels``: (H, W) uint8 :class:`~render.geometry.Label`, ``SKY`` where nothing.
             Row 0 is the top of the image.
         """
-        asked = _check_outputs(outputs)
+        return self.render_views(world, [camera], [outputs], scene=scene, lights=lights, copy=copy)[
+            0
+        ]
+
+    def render_views(
+        self,
+        world: WorldState | SceneGeometry | None,
+        cameras: Sequence[CameraLike],
+        outputs: Sequence[Sequence[str]] | None = None,
+        *,
+        scene: SceneGeometry | None = None,
+        lights: LightRig | None = None,
+        copy: bool = True,
+    ) -> list[dict[str, np.ndarray]]:
+        """Render one frame of the same scene and lights for each of ``cameras`` (a
+        stereo pair, a rig), as :meth:`render` does for one camera, with two differences:
+        one sun shadow map is fitted to what all the cameras see and shared by every view
+        (the views then agree on every shadow edge), and every view is drawn before any
+        is read back, so the rasterizer's threads work on one view while the next is
+        submitted.
+
+        ``outputs``: one sequence per camera (default: all outputs for each). The other
+        parameters are those of :meth:`render`. Returns one dict per camera, in order.
+        """
+        if outputs is None:
+            outputs = [SUPPORTED_OUTPUTS] * len(cameras)
+        if len(outputs) != len(cameras) or not cameras:
+            raise ValueError(
+                f"render_views needs one or more cameras and one outputs sequence per "
+                f"camera, got {len(cameras)} cameras and {len(outputs)} outputs"
+            )
+        asked_per_view = [_check_outputs(o) for o in outputs]
+        asked = tuple(o for o in SUPPORTED_OUTPUTS if any(o in a for a in asked_per_view))
         if isinstance(world, SceneGeometry):
             if scene is not None:
                 raise ValueError("give the scene either as the first argument or as scene=")
@@ -315,7 +351,7 @@ class Rasterizer:
                 raise ValueError("render needs a WorldState or a scene= (SceneGeometry)")
             from render.meshes import build_scene
 
-            scene = build_scene(world, [camera])
+            scene = build_scene(world, list(cameras))
         want_rgb = "rgb" in asked
         rig: LightRig | None = None
         if want_rgb:
@@ -329,12 +365,12 @@ class Rasterizer:
                 raise ValueError(
                     f"at most {shaders.MAX_SPOT_LIGHTS} spot lights, got {len(rig.spots)}"
                 )
-        K, width, height, T_world_cam = _camera_arrays(camera)
+        views = [(*_camera_arrays(cam), a) for cam, a in zip(cameras, asked_per_view, strict=True)]
 
         ctx = self._context()
         with ctx.lock:
             ctx.make_current()
-            return self._render(ctx, scene, K, width, height, T_world_cam, asked, rig, copy)
+            return self._render(ctx, scene, views, rig, copy)
 
     def gl_object_counts(self) -> dict[str, int]:
         """Live GL objects this renderer owns, by kind: ``buffers``, ``vertex_arrays``,
@@ -384,84 +420,94 @@ class Rasterizer:
         self,
         ctx: GLContext,
         scene: SceneGeometry,
-        K: np.ndarray,
-        width: int,
-        height: int,
-        T_world_cam: np.ndarray,
-        asked: tuple[str, ...],
+        views: list[tuple[np.ndarray, int, int, np.ndarray, tuple[str, ...]]],
         rig: LightRig | None,
         copy: bool,
-    ) -> dict[str, np.ndarray]:
+    ) -> list[dict[str, np.ndarray]]:
         gl = ctx.gl
         uploads, freed = self._meshes.sync(gl, scene.parts)
         drawn = [(part, self._meshes[part]) for part in scene.parts]
         drawn = [(part, entry) for part, entry in drawn if entry.n_indices]
-        cam_pos = T_world_cam[:3, 3].copy()
-        box_rel = self._scene_box([entry for _, entry in drawn]) - cam_pos
-        far = self._far(box_rel, T_world_cam[:3, :3])
-        cam_hi, cam_lo = _split_f32(cam_pos)
-        view = _View(
-            cam_pos,
-            cam_hi,
-            cam_lo,
-            T_world_cam[:3, :3],
-            clip_from_cam(K, width, height, NEAR_M, far),
-        )
+        box = self._scene_box([entry for _, entry in drawn])
+        frames = []
+        for K, width, height, T_world_cam, asked in views:
+            cam_pos = T_world_cam[:3, 3].copy()
+            far = self._far(box - cam_pos, T_world_cam[:3, :3])
+            cam_hi, cam_lo = _split_f32(cam_pos)
+            view = _View(
+                cam_pos,
+                cam_hi,
+                cam_lo,
+                T_world_cam[:3, :3],
+                clip_from_cam(K, width, height, NEAR_M, far),
+            )
+            frames.append((K, width, height, view, asked, far))
 
         shadow: ShadowFit | None = None
-        if rig is not None and rig.has_sun and rig.shadows and drawn:
-            shadow = self._shadow_pass(gl, drawn, K, width, height, view, box_rel, rig)
+        lit = [f for f in frames if "rgb" in f[4]]
+        if rig is not None and rig.has_sun and rig.shadows and drawn and lit:
+            shadow = self._shadow_pass(gl, drawn, lit, box, rig)
 
-        target = self._target(gl, width, height)
-        gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, target.fbo)
-        gl.glViewport(0, 0, width, height)
-        gl.glDisable(gl.GL_BLEND)
-        gl.glDisable(gl.GL_CULL_FACE)
-        gl.glEnable(gl.GL_DEPTH_TEST)
-        gl.glDepthFunc(gl.GL_LESS)
-        gl.glDepthMask(gl.GL_TRUE)
-        self._draw_buffers(gl, asked)
-        gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
-        gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, dtype=np.float32))
-        gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
-        gl.glClearBufferuiv(gl.GL_COLOR, 2, np.zeros(4, dtype=np.uint32))
-
-        # Depth and labels (the whole job without "rgb"): the first surface along each
-        # pixel's ray wins (GL_LESS; scene order on exact ties).
-        self._cheap_pass(gl, drawn, view)
-        variants = 0
-        if rig is not None:
-            # Shade each visible pixel once: GL_EQUAL against the depth just written, so
-            # overdraw costs only the cheap pass. Both passes run SCENE_VERTEX, whose
-            # gl_Position is invariant, so their depths are bit-identical.
-            self._draw_buffers(gl, ("rgb",))
-            gl.glDepthFunc(gl.GL_EQUAL)
-            gl.glDepthMask(gl.GL_FALSE)
-            variants = self._lit_pass(gl, drawn, view, rig, shadow)
-            gl.glDepthFunc(gl.GL_LEQUAL)
-            self._sky_pass(gl, rig, K, view.R_world_cam)
-            gl.glDepthMask(gl.GL_TRUE)
+        targets = []
+        for slot, (K, width, height, view, asked, far) in enumerate(frames):
+            target = self._target(gl, width, height, slot)
+            targets.append(target)
+            gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, target.fbo)
+            gl.glViewport(0, 0, width, height)
+            gl.glDisable(gl.GL_BLEND)
+            gl.glDisable(gl.GL_CULL_FACE)
+            gl.glEnable(gl.GL_DEPTH_TEST)
             gl.glDepthFunc(gl.GL_LESS)
+            gl.glDepthMask(gl.GL_TRUE)
+            self._draw_buffers(gl, asked)
+            gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
+            gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, dtype=np.float32))
+            gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
+            gl.glClearBufferuiv(gl.GL_COLOR, 2, np.zeros(4, dtype=np.uint32))
 
-        out = {}
-        for name in asked:
-            array = target.read(gl, name)
-            out[name] = array.copy() if copy else array
+            # Depth and labels (the whole job without "rgb"): the first surface along each
+            # pixel's ray wins (GL_LESS; scene order on exact ties).
+            self._cheap_pass(gl, drawn, view)
+            if rig is not None and "rgb" in asked:
+                # Shade each visible pixel once: GL_EQUAL against the depth just written, so
+                # overdraw costs only the cheap pass. Both passes run SCENE_VERTEX, whose
+                # gl_Position is invariant, so their depths are bit-identical.
+                self._draw_buffers(gl, ("rgb",))
+                gl.glDepthFunc(gl.GL_EQUAL)
+                gl.glDepthMask(gl.GL_FALSE)
+                view_shadow = None
+                if shadow is not None:
+                    view_shadow = shadow.seen_from(view.cam_pos)
+                variants = self._lit_pass(gl, drawn, view, rig, view_shadow)
+                gl.glDepthFunc(gl.GL_LEQUAL)
+                self._sky_pass(gl, rig, K, view.R_world_cam)
+                gl.glDepthMask(gl.GL_TRUE)
+                gl.glDepthFunc(gl.GL_LESS)
+            else:
+                variants = 0
+            self.last_frame = FrameInfo(
+                outputs=asked,
+                program="lit" if rig is not None and "rgb" in asked else "cheap",
+                lit_variants=variants,
+                shadow_pass=shadow is not None and "rgb" in asked,
+                sky_pass=rig is not None and "rgb" in asked,
+                uploads=uploads,
+                freed=freed,
+                draws=len(drawn),
+                near_m=NEAR_M,
+                far_m=far,
+                shadow_texel_m=shadow.texel_m if shadow is not None else math.nan,
+            )
+
+        out = []
+        for target, (_, _, _, _, asked, _) in zip(targets, frames, strict=True):
+            arrays = {}
+            for name in asked:
+                array = target.read(gl, name)
+                arrays[name] = array.copy() if copy else array
+            out.append(arrays)
         gl.glBindVertexArray(0)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)
-        self.last_frame = FrameInfo(
-            outputs=asked,
-            program="lit" if rig is not None else "cheap",
-            lit_variants=variants,
-            shadow_pass=shadow is not None,
-            sky_pass=rig is not None,
-            uploads=uploads,
-            freed=freed,
-            draws=len(drawn),
-            near_m=NEAR_M,
-            far_m=far,
-            shadow_texel_m=shadow.texel_m if shadow is not None else math.nan,
-        )
         return out
 
     @staticmethod
@@ -586,20 +632,27 @@ class Rasterizer:
         self,
         gl: Any,
         drawn: list[tuple[MeshPart, PartBuffers]],
-        K: np.ndarray,
-        width: int,
-        height: int,
-        view: _View,
-        box_rel: np.ndarray,
+        frames: list[tuple[np.ndarray, int, int, _View, tuple[str, ...], float]],
+        box: np.ndarray,
         rig: LightRig,
     ) -> ShadowFit | None:
-        """Render the sun's shadow map fitted to the visible region (None: nothing seen)."""
-        visible = visible_region_points(
-            K, width, height, view.R_world_cam, box_rel, NEAR_M, self.shadow_distance_m
-        )
+        """Render the sun's shadow map fitted to the region the views see, relative to
+        the first view (None: nothing seen)."""
+        view = frames[0][3]
+        box_rel = box - view.cam_pos
+        visible = np.concatenate(
+            [
+                visible_region_points(
+                    K, width, height, v.R_world_cam, box - v.cam_pos, NEAR_M,
+                    self.shadow_distance_m,
+                ) + (v.cam_pos - view.cam_pos)
+                for K, width, height, v, _, _ in frames
+            ]
+        )  # fmt: skip
         if len(visible) == 0:
             return None
         fit = fit_sun_shadow(rig.sun_direction_world, visible, box_rel, self.shadow_map_px)
+        fit = dataclasses.replace(fit, anchor_world_m=view.cam_pos)
         if self._shadow_map is None:
             self._shadow_map = ShadowMap.create(gl, self.shadow_map_px)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, self._shadow_map.fbo)
@@ -645,8 +698,9 @@ class Rasterizer:
             self._programs[key] = program
         return program
 
-    def _target(self, gl: Any, width: int, height: int) -> RenderTarget:
-        key = (width, height)
+    def _target(self, gl: Any, width: int, height: int, slot: int = 0) -> RenderTarget:
+        """The render target of view ``slot`` of a frame at this size."""
+        key = (width, height, slot)
         target = self._targets.get(key)
         if target is None:
             while len(self._targets) >= MAX_TARGETS:

@@ -178,20 +178,25 @@ class StereoCapturer:
         lights = light_rig(world)  # one rig for both views and the sun on both lenses
         images, exposures, depths = [], [], []
         labels = None
-        for i, cam in enumerate(cameras):
-            outputs = ["rgb"]
+        outputs = []
+        for i in range(len(cameras)):
+            view_outputs = ["rgb"]
             if want_depth:
-                outputs.append("depth")
+                view_outputs.append("depth")
             if i == 0 and "labels" in truth:
-                outputs.append("labels")
+                view_outputs.append("labels")
+            outputs.append(view_outputs)
+        # Both views in one call: one shadow map for the pair, the right view drawn while
+        # the left is rasterised.
+        renders = self._raster.render_views(
+            world, cameras, outputs, scene=self._scene, lights=lights
+        )
+        for i, (cam, rendered) in enumerate(zip(cameras, renders, strict=True)):
             roi = None
             if self.spec.imaging.exposure.roi == "cart":
                 roi = cart_roi_mask(world, cam)
                 if roi is None or not roi.any():
                     roi = np.ones(self.shape, dtype=bool)
-            rendered = self._raster.render(
-                world, cam, tuple(outputs), scene=self._scene, lights=lights
-            )
             formed = form_image(
                 rendered["rgb"],
                 self.spec.imaging,

@@ -10,17 +10,16 @@ those of :func:`sensors.noise.sample_electrons` (the tests compare the two):
 - ``"hybrid"``: the same where λ ≥ :data:`sensors.noise.POISSON_BELOW_E`, and below it
   Poisson(λ) by inversion of its distribution function plus σ_read · N(0, 1).
 
-Random numbers are counter-based: element i's draws are the SplitMix64 outputs of the
-frame key at counter i (Steele, Lea and Flood 2014, the generator numpy's ``SeedSequence``
-companions use for seeding), so the result depends on the key and the pixel only — not on
-how the image is split between threads. Two N(0, 1) come from one 64-bit output by the
-Box-Muller transform of 24 bits of each of its halves, in float32 (tails end at
-sqrt(2 ln 2²⁴) = 5.77 σ, as :func:`sensors.noise.standard_normal_fast`).
+Random numbers are counter-based: element i's draws are SplitMix64 outputs (Steele, Lea
+and Flood 2014) of the frame's keys at counter i, so the result depends on the keys and
+the element only — not on how the image is split between threads. N(0, 1) is drawn by
+Marsaglia and Tsang's ziggurat (exact in law, tails unbounded), Poisson by inversion.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -29,12 +28,17 @@ from scenes.imaging import NoiseSpec
 from sensors.exposure import tone_lut
 from sensors.noise import POISSON_BELOW_E, charge_ceiling_e, check_exposure, gain_dn_per_e
 
+# Threads: OpenMP, else numba's work queue — not TBB, whose older release that Open3D
+# loads into the process numba refuses with a warning (unless the user chose a layer).
+if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
+
 #: SplitMix64's increment and output mix (Steele, Lea and Flood 2014).
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31 = np.uint64(30), np.uint64(27), np.uint64(31)
-_S40, _S8, _S11, _LOW24 = np.uint64(40), np.uint64(8), np.uint64(11), np.uint64(0xFFFFFF)
+_S11, _S20, _S32, _LOW7 = np.uint64(11), np.uint64(20), np.uint64(32), np.uint64(127)
 #: Noise modes of :func:`form_raw_image`.
 MODE_NONE, MODE_GAUSSIAN, MODE_HYBRID = 0, 1, 2
 
@@ -48,22 +52,70 @@ def _splitmix64(key: np.uint64, counter: np.uint64) -> np.uint64:
 
 
 @numba.njit(cache=True, inline="always")
-def _unit_pair(bits: np.uint64) -> tuple[np.float32, np.float32]:
-    """Two float32 uniforms in (0, 1) from the top 24 bits of each half of a 64-bit word
-    (24 bits: exact in float32)."""
-    scale = np.float32(1.0 / 16777216.0)
-    half = np.float32(0.5)
-    hi = np.float32(bits >> _S40) + half
-    lo = np.float32((bits >> _S8) & _LOW24) + half
-    return hi * scale, lo * scale
+def _unit(bits: np.uint64) -> float:
+    """A uniform in (0, 1) from the top 53 bits of a 64-bit word."""
+    return (float(bits >> _S11) + 0.5) * (1.0 / 9007199254740992.0)
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marsaglia and Tsang's (2000) 128-layer tables for the normal law: the integer
+    acceptance bounds k (scaled by 2³¹), the layer widths w (per unit of a signed 32-bit
+    integer) and the density at the layer edges f."""
+    n, m1 = ZIGGURAT_LAYERS, 2.0**31
+    k, w, f = np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n)
+    dn = tn = ZIGGURAT_R
+    q = ZIGGURAT_V / math.exp(-0.5 * dn * dn)
+    k[0] = int(dn / q * m1)
+    w[0], w[n - 1] = q / m1, dn / m1
+    f[0], f[n - 1] = 1.0, math.exp(-0.5 * dn * dn)
+    for i in range(n - 2, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(ZIGGURAT_V / dn + math.exp(-0.5 * dn * dn)))
+        k[i + 1] = int(dn / tn * m1)
+        tn = dn
+        f[i], w[i] = math.exp(-0.5 * dn * dn), dn / m1
+    return k, w, f
+
+
+#: The ziggurat of the normal law (Marsaglia and Tsang 2000): 128 layers of equal area
+#: ZIGGURAT_V, the base layer's edge at ZIGGURAT_R.
+ZIGGURAT_LAYERS = 128
+ZIGGURAT_R = 3.442619855899
+ZIGGURAT_V = 9.91256303526217e-3
+_ZK, _ZW, _ZF = _ziggurat_tables()
 
 
 @numba.njit(cache=True, inline="always")
-def _normal_pair(bits: np.uint64) -> tuple[float, float]:
-    u1, u2 = _unit_pair(bits)
-    r = math.sqrt(np.float32(-2.0) * math.log(u1))
-    a = np.float32(2.0 * math.pi) * u2
-    return r * math.cos(a), r * math.sin(a)
+def _retry_bits(key: np.uint64, i: int, attempt: int) -> np.uint64:
+    return _splitmix64(key, (np.uint64(i) << _S20) | np.uint64(attempt))
+
+
+@numba.njit(cache=True, inline="always")
+def _normal(key: np.uint64, retry_key: np.uint64, i: int) -> float:
+    """N(0, 1) of element ``i`` by the ziggurat: the layer from 7 low bits of the word,
+    the signed abscissa from its top 32 bits (independent bits, so the layer and the value
+    are not correlated); rejections draw from ``retry_key``'s stream of the element."""
+    k, w, f = _ZK, _ZW, _ZF
+    bits = _splitmix64(key, np.uint64(i))
+    attempt = 0
+    while True:
+        hz = np.int64(bits >> _S32) - np.int64(2147483648)
+        iz = np.int64(bits & _LOW7)
+        x = hz * w[iz]
+        if abs(hz) < k[iz]:
+            return x
+        if iz == 0:  # the tail beyond R (Marsaglia 1964)
+            while True:
+                xt = -math.log(_unit(_retry_bits(retry_key, i, attempt + 1))) / ZIGGURAT_R
+                y = -math.log(_unit(_retry_bits(retry_key, i, attempt + 2)))
+                attempt += 2
+                if y + y >= xt * xt:
+                    return ZIGGURAT_R + xt if hz > 0 else -ZIGGURAT_R - xt
+        attempt += 1
+        u = _unit(_retry_bits(retry_key, i, attempt))
+        if f[iz] + u * (f[iz - 1] - f[iz]) < math.exp(-0.5 * x * x):
+            return x
+        attempt += 1
+        bits = _retry_bits(retry_key, i, attempt)
 
 
 @numba.njit(cache=True, inline="always")
@@ -94,9 +146,7 @@ def _charge(
     if mode == MODE_NONE:
         return lam
     if mode == MODE_HYBRID and lam < poisson_below:
-        bits = _splitmix64(key2, np.uint64(i))
-        u = (float(bits >> _S11) + 0.5) * (1.0 / 9007199254740992.0)  # 53 bits
-        return _poisson(lam, u) + read_sd * z
+        return _poisson(lam, _unit(_splitmix64(key2, np.uint64(i)))) + read_sd * z
     return lam + math.sqrt(lam + read_sd * read_sd) * z
 
 
@@ -115,6 +165,7 @@ def form_raw_image(
     poisson_below: float,
     key: np.uint64,
     key2: np.uint64,
+    key3: np.uint64,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The delivered image and the noiseless signal of one exposure.
 
@@ -124,7 +175,8 @@ def form_raw_image(
     ceiling_e: cap of the expected charge; full_well_e; read_sd: σ_read, e⁻; gain: DN/e⁻;
     full_scale: 2**bit_depth − 1; lut: (2**bit_depth,) uint8 tone table; mode:
     :data:`MODE_NONE`, :data:`MODE_GAUSSIAN` or :data:`MODE_HYBRID`; poisson_below: e⁻;
-    key, key2: the frame's two 64-bit keys (normals, Poisson uniforms).
+    key, key2, key3: the frame's 64-bit keys (normals, Poisson uniforms, the normals'
+    rejections).
 
     Returns ((H, W, 3) uint8 image, (H, W, 3) float32 noiseless charge clipped to the
     well, e⁻).
@@ -134,24 +186,16 @@ def form_raw_image(
     n = flat.size
     image = np.empty(n, dtype=np.uint8)
     signal = np.empty(n, dtype=np.float32)
-    pairs = (n + 1) // 2
     zero = np.float32(0.0)
-    for p in numba.prange(pairs):
-        z0 = z1 = 0.0
-        if mode != MODE_NONE:
-            z0, z1 = _normal_pair(_splitmix64(key, np.uint64(p)))
-        for k in range(2):
-            i = 2 * p + k
-            if i >= n:
-                break
-            # float32 as in sensors.noise, so that without noise the bytes are the same
-            lam = min(flat[i] * scale + dark_e, ceiling_e)
-            signal[i] = min(lam, full_well_e)
-            z = z0 if k == 0 else z1
-            e = np.float32(_charge(float(lam), float(z), i, key2, read_sd, mode, poisson_below))
-            e = min(max(e, zero), full_well_e)
-            dn = min(max(np.rint(e * gain), zero), full_scale)
-            image[i] = lut[int(dn)]
+    for i in numba.prange(n):
+        z = _normal(key, key3, i) if mode != MODE_NONE else 0.0
+        # float32 as in sensors.noise, so that without noise the bytes are the same
+        lam = min(flat[i] * scale + dark_e, ceiling_e)
+        signal[i] = min(lam, full_well_e)
+        e = np.float32(_charge(float(lam), z, i, key2, read_sd, mode, poisson_below))
+        e = min(max(e, zero), full_well_e)
+        dn = min(max(np.rint(e * gain), zero), full_scale)
+        image[i] = lut[int(dn)]
     return image.reshape(h, w, c), signal.reshape(h, w, c)
 
 
@@ -163,7 +207,7 @@ def expose(
 
     radiance: (H, W, 3) linear radiance, checked by the caller (>= 0, no NaN). spec: the
     sensor; ``shot_noise`` must be ``"fast"`` or ``"hybrid"`` unless ``spec.enabled`` is
-    False (then nothing is drawn from ``rng``). tone: ``"srgb"`` or ``"linear"``. Two
+    False (then nothing is drawn from ``rng``). tone: ``"srgb"`` or ``"linear"``. Three
     64-bit keys are drawn from ``rng``.
     """
     if spec.enabled and spec.shot_noise not in ("fast", "hybrid"):
@@ -172,10 +216,10 @@ def expose(
         )
     t = check_exposure(exposure_s)
     mode = MODE_NONE
-    keys = np.zeros(2, dtype=np.uint64)
+    keys = np.zeros(3, dtype=np.uint64)
     if spec.enabled:
         mode = MODE_HYBRID if spec.shot_noise == "hybrid" else MODE_GAUSSIAN
-        keys = rng.integers(0, np.iinfo(np.uint64).max, size=2, dtype=np.uint64, endpoint=True)
+        keys = rng.integers(0, np.iinfo(np.uint64).max, size=3, dtype=np.uint64, endpoint=True)
     f32 = np.float32
     return form_raw_image(
         np.ascontiguousarray(radiance, dtype=np.float32),
@@ -191,4 +235,5 @@ def expose(
         POISSON_BELOW_E,
         keys[0],
         keys[1],
+        keys[2],
     )

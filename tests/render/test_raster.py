@@ -97,6 +97,56 @@ def ray_box(origin: np.ndarray, dirs: np.ndarray, lo, hi) -> tuple[np.ndarray, n
     return np.minimum(t0, t1).max(axis=-1), np.maximum(t0, t1).min(axis=-1)
 
 
+def test_views_share_one_shadow_map_and_each_meets_the_analytic_shadow(raster):
+    """A pair 0.3 m apart in one call: one shadow map fitted to both, every view's ground
+    reads the analytic shadow and lit values; depth and labels are each camera's own
+    render's, bit for bit; without shadows the radiance is too."""
+    lo, hi = np.array([-0.5, -0.5, 0.8]), np.array([0.5, 0.5, 1.6])
+    scene = SceneGeometry([ground_part(), box_part("box", lo, hi)])
+    rig = lighting("day", sun_azimuth_deg=200.0, sun_elevation_deg=40.0)
+    cameras = [
+        PinholeCamera.from_hfov(240, 180, 70.0, look_at((x, -2.5, 5.0), (x, 0.4, 0.0)))
+        for x in (1.05, 1.35)
+    ]
+    views = raster.render_views(scene, cameras, [("rgb", "depth", "labels")] * 2, lights=rig)
+    texel = raster.last_frame.shadow_texel_m
+    assert 0 < texel < 0.01
+    sun = rig.sun_direction_world
+    ambient = rig.ambient(1.0)
+    lit_value = albedo("dust") * (np.asarray(rig.sun_rgb) * sun[2] + ambient)
+    shadow_value = albedo("dust") * ambient
+    for camera, out in zip(cameras, views, strict=True):
+        single = raster.render(scene, camera, lights=rig)
+        np.testing.assert_array_equal(out["depth"], single["depth"])
+        np.testing.assert_array_equal(out["labels"], single["labels"])
+        points, _ = ground_hits(camera)
+        margin = 4.0 * texel + 0.01
+        sun_rays = np.broadcast_to(sun, points.shape)
+        t_in, t_out = ray_box(points, sun_rays, lo + margin, hi - margin)
+        shadowed = (out["labels"] == Label.GROUND) & (t_in <= t_out) & (t_out > 0)
+        t_in, t_out = ray_box(points, sun_rays, lo - margin, hi + margin)
+        lit = (out["labels"] == Label.GROUND) & ~((t_in <= t_out) & (t_out > 0))
+        assert shadowed.sum() > 1000
+        assert lit.sum() > 1000
+        for mask, value in ((shadowed, shadow_value), (lit, lit_value)):
+            expected = np.broadcast_to(value, (int(mask.sum()), 3))
+            np.testing.assert_allclose(out["rgb"][mask], expected, rtol=RADIANCE_RTOL)
+    no_shadows = dataclasses.replace(rig, shadows=False)
+    views = raster.render_views(scene, cameras, [("rgb",)] * 2, lights=no_shadows)
+    for camera, out in zip(cameras, views, strict=True):
+        single = raster.render(scene, camera, ("rgb",), lights=no_shadows)
+        np.testing.assert_array_equal(out["rgb"], single["rgb"])
+
+
+def test_render_views_checks_its_arguments(raster):
+    scene = SceneGeometry([ground_part()])
+    camera = PinholeCamera.from_hfov(32, 24, 70.0, look_at((0.0, -2.0, 3.0), (0.0, 0.0, 0.0)))
+    with pytest.raises(ValueError, match="one outputs sequence per camera"):
+        raster.render_views(scene, [camera, camera], [("depth",)], lights=lighting("day"))
+    with pytest.raises(ValueError, match="one or more cameras"):
+        raster.render_views(scene, [], [], lights=lighting("day"))
+
+
 def ground_hits(camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
     """World points (H, W, 3) where pixel rays meet z = 0, and their depth (H, W)."""
     d = rays_world(camera)
