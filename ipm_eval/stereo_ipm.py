@@ -9,8 +9,8 @@ Pipeline of :meth:`StereoIPM.process` (DESIGN.md, "Evaluation"):
    cart is out of view. Each gives status ``not_ready`` and an empty grid.
 2. **Disparity.** ``cv2.StereoSGBM`` on the grey pair with :class:`SGBMConfig`, over the
    window SGBM needs for the opening (:func:`sgbm_window`: the opening's bounding box
-   grown by :data:`SGBM_WINDOW_PAD_PX`, and to the left by the search range); pixels
-   outside it get no disparity. The
+   grown by :data:`SGBM_WINDOW_PAD_ROWS_PX` and :data:`SGBM_WINDOW_PAD_COLUMNS_PX`, and to
+   the left by the search range); pixels outside it get no disparity. The
    left-right consistency check is OpenCV's own ``disp12MaxDiff``: SGBM derives the
    right-image disparity from the same aggregated cost volume (the minimum over the left
    pixels mapping to each right pixel) and invalidates a left pixel whose right match
@@ -106,13 +106,16 @@ MIN_VALID_SHARE = 0.2
 #: guesses propagated by the smoothness term. Chosen 3.0, between the two.
 TEXTURE_WINDOW_PX = 7
 MIN_TEXTURE_GREY = 3.0
-#: Context kept around the opening's bounding box when SGBM runs on a window of the pair,
-#: px. Chosen: more than the 5 px block and the speckle filter's reach at the default;
-#: measured on the three frames of ``python -m benchmark ipm`` at 1280 × 720, a wider
-#: window (32 or 64 px) changes neither the share of the opening's disparities equal to
-#: the whole-image ones (86 %, 71 %, 86 % at 16 px: SGBM_3WAY's 4 fixed stripes move with
-#: the window's height, so ambiguous matches differ anyway) nor the MAE.
-SGBM_WINDOW_PAD_PX = 16
+#: Context kept above and below (rows) and beside (columns) the opening's bounding box
+#: when SGBM runs on a window of the pair, px. SGBM_3WAY cuts its input into 4 stripes of
+#: rows, each aggregated top-down from a start a tenth of its height above it, so a short
+#: window starts its paths with little context: rows matter, columns do not. Measured with
+#: ``grainsim evaluate-frames default`` (24 frames at 1280 × 720, mean MAE over the six
+#: conditions): the whole image 2.35 cm, 48 rows 2.41 cm, 16 rows 2.61 cm; on the three
+#: frames of ``python -m benchmark ipm``, 1.05 / 1.08 / 1.25 cm, the window covering
+#: 37-47 % of the image there (30-38 % with 16 rows).
+SGBM_WINDOW_PAD_ROWS_PX = 48
+SGBM_WINDOW_PAD_COLUMNS_PX = 16
 #: Fixed-point bits of the opening polygon's vertices (cv2.fillConvexPoly ``shift``).
 POLYGON_SHIFT = 8
 POLYGON_SUBPIXELS = 1 << POLYGON_SHIFT
@@ -260,22 +263,25 @@ def blind_columns(config: SGBMConfig) -> int:
 
 
 def sgbm_window(
-    mask: np.ndarray, config: SGBMConfig, pad_px: int = SGBM_WINDOW_PAD_PX
+    mask: np.ndarray,
+    config: SGBMConfig,
+    pad_rows_px: int = SGBM_WINDOW_PAD_ROWS_PX,
+    pad_columns_px: int = SGBM_WINDOW_PAD_COLUMNS_PX,
 ) -> tuple[slice, slice] | None:
     """(rows, columns) of the part of the pair SGBM needs for the left pixels of ``mask``
-    ((H, W) bool): their bounding box grown by ``pad_px`` on every side and, to the
-    left, by the :func:`blind_columns` SGBM cannot match, clipped to the image; None when
-    ``mask`` is empty. Within the window the pixels of ``mask`` are matched over the whole
-    search range, as on the whole image (those nearer the image's left edge than the
-    search range stay blind in both)."""
+    ((H, W) bool): their bounding box grown by ``pad_rows_px`` above and below, by
+    ``pad_columns_px`` left and right and, to the left, by the :func:`blind_columns` SGBM
+    cannot match, clipped to the image; None when ``mask`` is empty. Within the window the
+    pixels of ``mask`` are matched over the whole search range, as on the whole image
+    (those nearer the image's left edge than the search range stay blind in both)."""
     rows = np.flatnonzero(mask.any(axis=1))
     if len(rows) == 0:
         return None
     cols = np.flatnonzero(mask.any(axis=0))
     h, w = mask.shape
-    v0, v1 = max(0, int(rows[0]) - pad_px), min(h, int(rows[-1]) + pad_px + 1)
-    u0 = max(0, int(cols[0]) - pad_px - blind_columns(config))
-    u1 = min(w, int(cols[-1]) + pad_px + 1)
+    v0, v1 = max(0, int(rows[0]) - pad_rows_px), min(h, int(rows[-1]) + pad_rows_px + 1)
+    u0 = max(0, int(cols[0]) - pad_columns_px - blind_columns(config))
+    u1 = min(w, int(cols[-1]) + pad_columns_px + 1)
     return slice(v0, v1), slice(u0, u1)
 
 

@@ -62,8 +62,8 @@ def test_sgbm_on_the_opening_window_matches_the_whole_image() -> None:
     config = SGBMConfig()
     mask = np.zeros(left.shape, dtype=bool)
     mask[100:150, 300:420] = True
-    window = sgbm_window(mask, config, pad_px=16)
-    assert window == (slice(84, 166), slice(300 - 16 - config.num_disparities, 436))
+    window = sgbm_window(mask, config, pad_rows_px=16, pad_columns_px=8)
+    assert window == (slice(84, 166), slice(300 - 8 - config.num_disparities, 428))
     raw = windowed_disparity(left, right, window, config)
     d = disparity_from_raw(raw, config)
     assert np.isnan(np.delete(d, np.s_[84:166], axis=0)).all()
@@ -75,7 +75,7 @@ def test_sgbm_on_the_opening_window_matches_the_whole_image() -> None:
     )
     near_edge = np.zeros_like(mask)
     near_edge[10:20, 5:30] = True  # clipped to the image: the same blind strip as before
-    assert sgbm_window(near_edge, config) == (slice(0, 36), slice(0, 46))
+    assert sgbm_window(near_edge, config, 16, 16) == (slice(0, 36), slice(0, 46))
     assert sgbm_window(np.zeros_like(mask), config) is None
 
 
