@@ -44,9 +44,14 @@ Passes
 3. Lit pass (with ``"rgb"``): each visible pixel is shaded once (``GL_EQUAL`` against the
    depth of pass 2), grouped by shader variant (:class:`render.shaders.LitFeatures`:
    texture, specular, sun, shadows, spot count, fog are compiled in or out, since
-   llvmpipe pays for both sides of every branch).
+   llvmpipe pays for both sides of every branch). For colour alone passes 2 and 3 are one
+   lit pass with ``GL_LESS``, parts sorted nearest first so the depth test drops most
+   hidden fragments before shading: the same image but where two parts lie within one
+   depth-buffer step (tests: a few pixels in 10⁴).
 4. Sky (with ``"rgb"``): a full-screen triangle at the far plane, run only where no
    geometry was drawn.
+
+Parts whose bounding box lies wholly beyond one clip plane of a view are not drawn in it.
 
 GPU buffers are cached per :class:`~render.geometry.MeshPart` (by identity and
 ``version``): only changed parts are uploaded again, and buffers of parts no longer in
@@ -155,6 +160,25 @@ class _View:
     R_world_cam: np.ndarray
     clip: np.ndarray
 
+    def seen(self, drawn: list[tuple[MeshPart, PartBuffers]]) -> list[tuple[MeshPart, PartBuffers]]:
+        """The parts of ``drawn`` whose boxes may reach the view volume (the others have
+        no fragment to draw)."""
+        to_cam = np.eye(4)
+        to_cam[:3, :3] = self.R_world_cam.T
+        return _clip_filter(self.clip @ to_cam, drawn, self.cam_pos)
+
+    def nearest_first(
+        self, drawn: list[tuple[MeshPart, PartBuffers]]
+    ) -> list[tuple[MeshPart, PartBuffers]]:
+        """``drawn`` sorted by the distance from the camera to each part's box (scene
+        order among equals)."""
+
+        def distance(item: tuple[MeshPart, PartBuffers]) -> float:
+            lo, hi = item[1].bounds
+            return float(np.linalg.norm(np.clip(self.cam_pos, lo, hi) - self.cam_pos))
+
+        return sorted(drawn, key=distance)
+
     def bind(self, program: Program) -> None:
         program.vec3("u_cam_hi", self.cam_hi)
         program.vec3("u_cam_lo", self.cam_lo)
@@ -222,11 +246,27 @@ def _split_f32(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return hi, (x - hi.astype(np.float64)).astype(np.float32)
 
 
-def _in_clip_box(clip_from_rel: np.ndarray, box_rel: np.ndarray) -> bool:
-    """Whether a (2, 3) box may reach the clip volume of an orthographic projection (it
-    is certainly outside when all its corners lie beyond one of the six planes)."""
-    corners = box_corners(box_rel) @ clip_from_rel[:3, :3].T + clip_from_rel[:3, 3]
-    return not bool(np.any(corners.min(axis=0) > 1.0) or np.any(corners.max(axis=0) < -1.0))
+#: Corner indices of a (2, 3) box, (8, 3): which of its two rows each coordinate takes.
+_CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+
+
+def _clip_filter(
+    clip_from_rel: np.ndarray, drawn: list[tuple[MeshPart, PartBuffers]], cam_pos: np.ndarray
+) -> list[tuple[MeshPart, PartBuffers]]:
+    """The parts whose world boxes may reach the clip volume of ``clip_from_rel`` (4, 4),
+    a projection of camera-relative world coordinates (``rel = world − cam_pos``): a part
+    is dropped only when all its corners lie beyond one clip plane, tested in homogeneous
+    clip space (right for perspective boxes that reach behind the camera and for
+    orthographic ones, w = 1). One array operation over all parts."""
+    if not drawn:
+        return []
+    boxes = np.stack([entry.bounds for _, entry in drawn]) - cam_pos  # (n, 2, 3)
+    corners = np.stack([boxes[:, _CORNERS[:, a], a] for a in range(3)], axis=2)  # (n, 8, 3)
+    h = corners @ clip_from_rel[:, :3].T + clip_from_rel[:, 3]  # (n, 8, 4)
+    xyz, w = h[..., :3], h[..., 3:]
+    beyond = np.all(xyz > w, axis=1) | np.all(xyz < -w, axis=1)  # (n, 3)
+    keep = ~beyond.any(axis=1)
+    return [item for item, k in zip(drawn, keep, strict=True) if k]
 
 
 class Rasterizer:
@@ -465,25 +505,40 @@ class Rasterizer:
             gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
             gl.glClearBufferuiv(gl.GL_COLOR, 2, np.zeros(4, dtype=np.uint32))
 
-            # Depth and labels (the whole job without "rgb"): the first surface along each
-            # pixel's ray wins (GL_LESS; scene order on exact ties).
-            self._cheap_pass(gl, drawn, view)
-            if rig is not None and "rgb" in asked:
+            seen = view.seen(drawn)
+            if rig is not None and asked == ("rgb",):
+                # Colour alone: one lit pass, nearest parts first, so the depth test rejects
+                # most hidden fragments before they are shaded; every pixel ends with the
+                # nearest surface's radiance, as with the depth pre-pass below (where two
+                # parts lie within one depth-buffer step the first drawn wins here, the
+                # last shaded there).
+                self._draw_buffers(gl, ("rgb",))
+                view_shadow = None if shadow is None else shadow.seen_from(view.cam_pos)
+                variants = self._lit_pass(gl, view.nearest_first(seen), view, rig, view_shadow)
+                gl.glDepthFunc(gl.GL_LEQUAL)
+                gl.glDepthMask(gl.GL_FALSE)
+                self._sky_pass(gl, rig, K, view.R_world_cam)
+                gl.glDepthMask(gl.GL_TRUE)
+                gl.glDepthFunc(gl.GL_LESS)
+            elif rig is not None and "rgb" in asked:
+                # Depth and labels: the first surface along each pixel's ray wins (GL_LESS;
+                # scene order on exact ties).
+                self._cheap_pass(gl, seen, view)
                 # Shade each visible pixel once: GL_EQUAL against the depth just written, so
                 # overdraw costs only the cheap pass. Both passes run SCENE_VERTEX, whose
                 # gl_Position is invariant, so their depths are bit-identical.
                 self._draw_buffers(gl, ("rgb",))
                 gl.glDepthFunc(gl.GL_EQUAL)
                 gl.glDepthMask(gl.GL_FALSE)
-                view_shadow = None
-                if shadow is not None:
-                    view_shadow = shadow.seen_from(view.cam_pos)
-                variants = self._lit_pass(gl, drawn, view, rig, view_shadow)
+                view_shadow = None if shadow is None else shadow.seen_from(view.cam_pos)
+                variants = self._lit_pass(gl, seen, view, rig, view_shadow)
                 gl.glDepthFunc(gl.GL_LEQUAL)
                 self._sky_pass(gl, rig, K, view.R_world_cam)
                 gl.glDepthMask(gl.GL_TRUE)
                 gl.glDepthFunc(gl.GL_LESS)
             else:
+                # Depth and labels only: the whole job.
+                self._cheap_pass(gl, seen, view)
                 variants = 0
             self.last_frame = FrameInfo(
                 outputs=asked,
@@ -668,9 +723,8 @@ class Rasterizer:
         program.vec3("u_cam_hi", view.cam_hi)
         program.vec3("u_cam_lo", view.cam_lo)
         program.mat4("u_clip_from_rel", fit.clip_from_rel)
-        for _, entry in drawn:
-            if _in_clip_box(fit.clip_from_rel, entry.bounds - view.cam_pos):
-                entry.draw(gl)
+        for _, entry in _clip_filter(fit.clip_from_rel, drawn, view.cam_pos):
+            entry.draw(gl)
         gl.glDisable(gl.GL_POLYGON_OFFSET_FILL)
         return fit
 

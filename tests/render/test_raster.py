@@ -138,6 +138,63 @@ def test_views_share_one_shadow_map_and_each_meets_the_analytic_shadow(raster):
         np.testing.assert_array_equal(out["rgb"], single["rgb"])
 
 
+@pytest.mark.parametrize("t_s", [20.0, 110.0])
+def test_colour_alone_in_one_pass_equals_the_pre_pass_colour(raster, t_s):
+    """Colour alone is one lit pass, nearest parts first, parts outside the view skipped;
+    on scenario A's IPM view and a view of the vehicles from the field (some 70 parts:
+    field tiles, crop, vehicles, grain, stream) it is the colour of the depth pre-pass
+    path, bit for bit but for pixels where two parts lie within one step of the 24-bit
+    depth buffer (0.6 mm at 22 m): the two paths resolve such ties differently (1 and 6
+    pixels of the field view's 57,600 here, crop stalks against wheels and walls)."""
+    from render.meshes import build_scene
+    from sensors.stereo import StereoCamera
+
+    s = load_scenario("scenario_a")
+    world = s.world_at(t_s)
+    ipm = s.camera(s.perception.camera)
+    ipm = dataclasses.replace(ipm, width_px=320, height_px=180)
+    cart = world.T_world_cart[:3, 3]
+    field = PinholeCamera.from_hfov(
+        320, 180, 90.0, look_at(cart + np.array([-12.0, -14.0, 6.0]), cart)
+    )
+    cameras = [StereoCamera.from_spec(ipm, world).left, field]
+    scene = build_scene(world, cameras)
+    for camera in cameras:
+        alone = raster.render(world, camera, ("rgb",), scene=scene)["rgb"]
+        with_depth = raster.render(world, camera, ("rgb", "depth"), scene=scene)["rgb"]
+        differs = np.any(alone != with_depth, axis=2)
+        assert differs.mean() <= 5e-4, int(differs.sum())
+
+
+def test_parts_outside_the_view_are_dropped_and_the_rest_kept():
+    """The view-volume test of whole parts: boxes behind the camera or beside the frustum
+    go, boxes in view, around the camera or reaching from behind it into view stay."""
+    from render.raster import _clip_filter
+
+    camera = PinholeCamera.from_hfov(64, 48, 60.0, look_at((0.0, 0.0, 0.0), (10.0, 0.0, 0.0)))
+    K, T = camera.K, camera.T_world_cam
+    to_cam = np.eye(4)
+    to_cam[:3, :3] = T[:3, :3].T
+    clip = clip_from_cam(K, 64, 48, NEAR_M, 100.0) @ to_cam
+
+    class Entry:
+        def __init__(self, lo, hi):
+            self.bounds = np.array([lo, hi], dtype=float)
+
+    boxes = {
+        "ahead": ((5, -1, -1), (6, 1, 1)),
+        "behind": ((-6, -1, -1), (-5, 1, 1)),
+        "beside": ((5, 20, -1), (6, 21, 1)),
+        "around the camera": ((-1, -1, -1), (1, 1, 1)),
+        "from behind into view": ((-5, -0.5, -0.5), (5, 0.5, 0.5)),
+        "beyond the far plane": ((150, -1, -1), (160, 1, 1)),
+        "above": ((5, -1, 30), (6, 1, 31)),
+    }
+    drawn = [(name, Entry(lo, hi)) for name, (lo, hi) in boxes.items()]
+    kept = [name for name, _ in _clip_filter(clip, drawn, T[:3, 3])]  # type: ignore[arg-type]
+    assert kept == ["ahead", "around the camera", "from behind into view"]
+
+
 def test_render_views_checks_its_arguments(raster):
     scene = SceneGeometry([ground_part()])
     camera = PinholeCamera.from_hfov(32, 24, 70.0, look_at((0.0, -2.0, 3.0), (0.0, 0.0, 0.0)))
