@@ -285,18 +285,6 @@ def sgbm_window(
     return slice(v0, v1), slice(u0, u1)
 
 
-def windowed_disparity(
-    left: np.ndarray, right: np.ndarray, window: tuple[slice, slice], config: SGBMConfig
-) -> np.ndarray:
-    """SGBM's raw (H, W) int16 output (1/16 px) of the grey pair over ``window`` only;
-    outside it SGBM's invalid value, (minDisparity − 1)·16."""
-    raw = np.full(left.shape, (config.min_disparity - 1) * 16, dtype=np.int16)
-    raw[window] = config.matcher().compute(
-        np.ascontiguousarray(left[window]), np.ascontiguousarray(right[window])
-    )
-    return raw
-
-
 def textured(
     grey: np.ndarray, min_std_grey: float, window_px: int = TEXTURE_WINDOW_PX
 ) -> np.ndarray:
@@ -394,14 +382,17 @@ class StereoIPM:
         T_cart_left: np.ndarray,
         cart: CartSpec,
         scale: float = 1.0,
+        origin_px: tuple[int, int] = (0, 0),
     ) -> tuple[np.ndarray, int]:
         """Cart-frame points of the valid disparities of the ``keep`` pixels that lie in
         the interior prism (module docstring, step 4), and the count of valid kept pixels.
 
         disp_px: (H, W) disparity in units of 1/``scale`` px (float32 px, NaN = invalid;
-        or SGBM's raw int16 with scale 1/16). keep: (H, W) bool, the pixels whose ray
-        crosses the rim rectangle and that pass the texture filter (a point seen through a
-        wall was matched on the wall's outside). Returns ((n, 3) float64 m, count).
+        or SGBM's raw int16 with scale 1/16), of the whole image or of a window of it whose
+        first pixel is ``origin_px`` (row, column). keep: the same shape, bool, the pixels
+        whose ray crosses the rim rectangle and that pass the texture filter (a point seen
+        through a wall was matched on the wall's outside). Returns ((n, 3) float64 m,
+        count).
         """
         cam = stereo.left
         intrinsics = np.array([cam.fx, cam.fy, cam.cx, cam.cy, stereo.focal_px * stereo.baseline_m])
@@ -416,6 +407,8 @@ class StereoIPM:
             box,
             scale,
             blind_columns(self.config),
+            int(origin_px[0]),
+            int(origin_px[1]),
         )
         if cart.floor.kind != "flat" and len(p):
             p = p[p[:, 2] >= cart.floor_z(p[:, 0], p[:, 1]) - CROP_BELOW_FLOOR_M]
@@ -483,13 +476,13 @@ class StereoIPM:
         stream: StreamState | None = None,
     ) -> StereoIPMResult:
         """As :meth:`process`, with the disparity and the reason for the status."""
-        left = _grey(left_u8, "left_u8")
-        right = _grey(right_u8, "right_u8")
         shape = (stereo.height, stereo.width)
-        if left.shape != shape or right.shape != shape:
+        for name, image in (("left_u8", left_u8), ("right_u8", right_u8)):
+            _grey(image[:1, :1], name)  # dtype and layout
+        if left_u8.shape[:2] != shape or right_u8.shape[:2] != shape:
             raise ValueError(
                 f"left_u8 and right_u8 must be {shape[0]} × {shape[1]} px (the stereo rig), "
-                f"got {left.shape} and {right.shape}"
+                f"got {left_u8.shape[:2]} and {right_u8.shape[:2]}"
             )
         T_world_cart = _check_pose(T_world_cart, "T_world_cart")
         if pose_error is not None:
@@ -498,23 +491,28 @@ class StereoIPM:
         empty = IPMOutput(np.full(IPM_GRID_SHAPE, np.nan), None, "not_ready", timestamp_s)
 
         opening = self.opening_mask(stereo, T_cart_left, cart)
-        n_open = int(opening.sum())
-        if n_open == 0:
+        window = sgbm_window(opening, self.config)
+        if window is None:
             return StereoIPMResult(empty, "out_of_view", 0.0, 0)
+        # Everything below reads only the window (SGBM's, which holds the opening and the
+        # texture filter's reach): the grey pair, the opening, the disparity.
+        left = _grey(left_u8[window], "left_u8")
+        right = _grey(right_u8[window], "right_u8")
+        opening = opening[window]
+        n_open = int(opening.sum())
         grey = left[opening].astype(np.float64)
         if grey.mean() <= self.dark_mean_grey:
             return StereoIPMResult(empty, "dark", 0.0, 0)
         if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
             return StereoIPMResult(empty, "saturated", 0.0, 0)
 
-        window = sgbm_window(opening, self.config)
-        assert window is not None  # the opening is not empty
-        raw = windowed_disparity(left, right, window, self.config)
+        raw = self.config.matcher().compute(left, right)
         keep = textured_within(left, opening, self.min_texture_grey)
         min_raw = self.config.min_disparity * 16
         if min_raw > 0:
             keep &= raw >= min_raw
-        points, n_valid = self.cart_points(raw, keep, stereo, T_cart_left, cart, 1.0 / 16.0)
+        origin = (window[0].start, window[1].start)
+        points, n_valid = self.cart_points(raw, keep, stereo, T_cart_left, cart, 1.0 / 16.0, origin)
         share = n_valid / n_open
         hm = self.cell_heights(points, cart)
         reason: Reason = "ok"
@@ -528,9 +526,8 @@ class StereoIPM:
             boot_cart = np.linalg.inv(T_world_cart) @ np.append(stream.boot_world_m, 1.0)
             impact = measured_impact_xy(hm, cart, boot_cart[:3], stream.exit_velocity_cart_mps)
         out = IPMOutput.from_heightmap(hm, cart, status, timestamp_s, impact, min_coverage=1.0)
-        return StereoIPMResult(
-            out, reason, share, len(points), _LazyDisparity(raw, keep, self.config)
-        )
+        lazy = _LazyDisparity(raw, keep, self.config, window, shape)
+        return StereoIPMResult(out, reason, share, len(points), lazy)
 
 
 @dataclass(frozen=True)
@@ -630,15 +627,24 @@ class StereoIPMResult:
 
 
 class _LazyDisparity:
-    """SGBM's raw output, converted to float px only when asked for."""
+    """SGBM's raw output over a window of the image, converted to the whole image's float
+    px only when asked for."""
 
-    def __init__(self, raw: np.ndarray, keep: np.ndarray, config: SGBMConfig) -> None:
+    def __init__(
+        self,
+        raw: np.ndarray,
+        keep: np.ndarray,
+        config: SGBMConfig,
+        window: tuple[slice, slice],
+        shape: tuple[int, int],
+    ) -> None:
         self._raw, self._keep, self._config = raw, keep, config
+        self._window, self._shape = window, shape
         self._value: np.ndarray | None = None
 
     def get(self) -> np.ndarray:
         if self._value is None:
-            d = disparity_from_raw(self._raw, self._config)
-            d[~self._keep] = np.nan
-            self._value = d
+            full = np.full(self._shape, (self._config.min_disparity - 1) * 16, dtype=np.int16)
+            full[self._window] = np.where(self._keep, self._raw, full[self._window])
+            self._value = disparity_from_raw(full, self._config)
         return self._value

@@ -20,6 +20,8 @@ def prism_points(
     box: np.ndarray,
     scale: float = 1.0,
     first_column: int = 0,
+    row0: int = 0,
+    column0: int = 0,
 ) -> tuple[np.ndarray, int]:
     """Cart-frame points of the kept pixels that fall inside an axis-aligned box, and the
     number of kept pixels with a valid disparity.
@@ -30,8 +32,9 @@ def prism_points(
     of ``first_column`` are never valid (SGBM's blind strip). intrinsics: (5,) float64 fx,
     fy, cx, cy, f·B (px, px, px, px, px·m). T_cart_left: (4, 4) float64 pose of the left
     camera (OpenCV axes) in the cart frame. box: (6,) float64 x_min, x_max, y_min, y_max,
-    z_min, z_max, m, cart frame. Returns ((n, 3) float64 points, m, in row-major pixel
-    order; the count of valid kept pixels).
+    z_min, z_max, m, cart frame. row0, column0: image pixel of ``disp_px[0, 0]`` when it
+    is a window of the image (``first_column`` counts in image columns). Returns ((n, 3)
+    float64 points, m, in row-major pixel order; the count of valid kept pixels).
     """
     H, W = disp_px.shape
     fx, fy, cx, cy, fB = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3], intrinsics[4]
@@ -39,7 +42,7 @@ def prism_points(
     n = 0
     n_valid = 0
     for v in range(H):
-        for u in range(first_column, W):
+        for u in range(max(0, first_column - column0), W):
             if not keep[v, u]:
                 continue
             d = disp_px[v, u] * scale
@@ -47,8 +50,8 @@ def prism_points(
                 continue
             n_valid += 1
             z = fB / d
-            xc = (u - cx) * z / fx
-            yc = (v - cy) * z / fy
+            xc = (u + column0 - cx) * z / fx
+            yc = (v + row0 - cy) * z / fy
             px = T_cart_left[0, 0] * xc + T_cart_left[0, 1] * yc + T_cart_left[0, 2] * z
             px += T_cart_left[0, 3]
             if px < box[0] or px > box[1]:

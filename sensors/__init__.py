@@ -1,5 +1,16 @@
 """Cameras, stereo rig, LiDAR, image formation and lens effects."""
 
+import os
+
+import numba
+
+# The compiled passes (sensors.sensor_kernel, sensors.exposure) run on numba's threads:
+# OpenMP, else numba's work queue — not TBB, whose older release that Open3D loads into
+# the process numba refuses with a warning (unless the user chose a layer). Set before any
+# of them is compiled, since the package runs before its modules.
+if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
+
 from sensors.camera import PinholeCamera
 from sensors.depth_codec import DepthImageOptions, decode_depth, encode_depth
 from sensors.exposure import exposure_time, metered_luminance, srgb_oetf, tone_lut, tone_map

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from scenes.imaging import ExposureSpec, NoiseSpec
@@ -70,13 +71,37 @@ def metered_luminance(radiance: np.ndarray, roi_mask: np.ndarray | None = None) 
             )
         if not mask.any():
             mask = None
-    # Channel by channel: a contiguous reduction is several times faster than axis=0 of
-    # an (N, 3) view.
-    total = 0.0
-    for c, weight in enumerate(LUMA_WEIGHTS):
-        channel = arr[..., c] if mask is None else arr[..., c][mask]
-        total += weight * float(channel.mean(dtype=np.float64))
-    return total
+    sums = _row_sums(
+        np.ascontiguousarray(arr),
+        _NO_MASK if mask is None else np.ascontiguousarray(mask),
+        mask is not None,
+    ).sum(axis=0)
+    return sum(weight * float(sums[c] / sums[3]) for c, weight in enumerate(LUMA_WEIGHTS))
+
+
+#: Stands in for the mask of an unmasked :func:`_row_sums`.
+_NO_MASK = np.ones((1, 1), dtype=np.bool_)
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def _row_sums(radiance: np.ndarray, mask: np.ndarray, masked: bool) -> np.ndarray:
+    """(H, 4) float64: per row, the sums of R, G and B over its pixels (those of ``mask``
+    when ``masked``) and their count. Rows run in parallel, each summed in order, so the
+    result does not depend on the thread count."""
+    h, w, _ = radiance.shape
+    out = np.zeros((h, 4))
+    for v in numba.prange(h):
+        r = g = b = 0.0
+        n = 0
+        for u in range(w):
+            if masked and not mask[v, u]:
+                continue
+            r += radiance[v, u, 0]
+            g += radiance[v, u, 1]
+            b += radiance[v, u, 2]
+            n += 1
+        out[v, 0], out[v, 1], out[v, 2], out[v, 3] = r, g, b, n
+    return out
 
 
 def exposure_time(

@@ -19,7 +19,6 @@ Marsaglia and Tsang's ziggurat (exact in law, tails unbounded), Poisson by inver
 from __future__ import annotations
 
 import math
-import os
 
 import numba
 import numpy as np
@@ -27,11 +26,6 @@ import numpy as np
 from scenes.imaging import NoiseSpec
 from sensors.exposure import tone_lut
 from sensors.noise import POISSON_BELOW_E, charge_ceiling_e, check_exposure, gain_dn_per_e
-
-# Threads: OpenMP, else numba's work queue — not TBB, whose older release that Open3D
-# loads into the process numba refuses with a warning (unless the user chose a layer).
-if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
-    numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
 
 #: SplitMix64's increment and output mix (Steele, Lea and Flood 2014).
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)

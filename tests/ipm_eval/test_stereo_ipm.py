@@ -22,7 +22,6 @@ from ipm_eval.stereo_ipm import (
     disparity_from_raw,
     disparity_px,
     sgbm_window,
-    windowed_disparity,
 )
 from scenes.heightmap import IPM_GRID_SHAPE
 
@@ -53,8 +52,7 @@ def test_sgbm_recovers_a_known_shift_of_a_random_texture() -> None:
 
 def test_sgbm_on_the_opening_window_matches_the_whole_image() -> None:
     """The window holds the mask's box, its pad, and the search range to its left: a known
-    shift is recovered inside the mask as on the whole image; the whole image as window is
-    the whole-image call, bit for bit; outside the window nothing is valid."""
+    shift is recovered inside the mask from the window alone."""
     rng = np.random.default_rng(1)
     texture = rng.integers(0, 256, (240, 660), dtype=np.uint8)
     left = np.ascontiguousarray(texture[:, :-21])
@@ -64,15 +62,10 @@ def test_sgbm_on_the_opening_window_matches_the_whole_image() -> None:
     mask[100:150, 300:420] = True
     window = sgbm_window(mask, config, pad_rows_px=16, pad_columns_px=8)
     assert window == (slice(84, 166), slice(300 - 8 - config.num_disparities, 428))
-    raw = windowed_disparity(left, right, window, config)
+    raw = config.matcher().compute(left[window], right[window])
     d = disparity_from_raw(raw, config)
-    assert np.isnan(np.delete(d, np.s_[84:166], axis=0)).all()
-    err = np.abs(d[mask] - 21.0)
+    err = np.abs(d[mask[window]] - 21.0)
     assert np.mean(err <= 0.25) > 0.99
-    whole = (slice(0, left.shape[0]), slice(0, left.shape[1]))
-    np.testing.assert_array_equal(
-        windowed_disparity(left, right, whole, config), config.matcher().compute(left, right)
-    )
     near_edge = np.zeros_like(mask)
     near_edge[10:20, 5:30] = True  # clipped to the image: the same blind strip as before
     assert sgbm_window(near_edge, config, 16, 16) == (slice(0, 36), slice(0, 46))
@@ -375,6 +368,25 @@ def test_prism_points_equal_the_numpy_back_projection() -> None:
     p = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z], axis=1) @ T[:3, :3].T + T[:3, 3]
     inside = np.all((p >= box[0::2]) & (p <= box[1::2]), axis=1)
     np.testing.assert_allclose(fixed, p[inside], rtol=0, atol=1e-12)
+    # A window of the image (its first pixel at row 5, column 4) gives the points of the
+    # whole image whose pixels it holds, the blind strip counted in image columns.
+    rows, cols = slice(5, 33), slice(4, 50)
+    only = np.zeros_like(keep)
+    only[rows, cols] = keep[rows, cols]
+    whole, n_whole = prism_points(raw, only, np.array([fx, fy, cx, cy, fB]), T, box, 1 / 16, 7)
+    part, n_part = prism_points(
+        np.ascontiguousarray(raw[rows, cols]),
+        np.ascontiguousarray(keep[rows, cols]),
+        np.array([fx, fy, cx, cy, fB]),
+        T,
+        box,
+        1 / 16,
+        7,
+        5,
+        4,
+    )
+    assert n_part == n_whole
+    np.testing.assert_array_equal(part, whole)
 
 
 def test_banded_cell_median_equals_a_sort_per_cell() -> None:

@@ -80,6 +80,28 @@ def test_sun_outside_cart_roi_leaves_the_cart_exposed() -> None:
     assert cart_signal_level(with_sun, cart, t_sun) == pytest.approx(spec.target_level, rel=1e-3)
 
 
+def test_meter_is_the_mean_luminance_whatever_the_thread_count() -> None:
+    """The compiled meter against numpy's float64 means, with and without a region, on
+    one thread and on all."""
+    import numba
+
+    rng = np.random.default_rng(11)
+    radiance = rng.exponential(0.4, (181, 263, 3)).astype(np.float32)
+    mask = rng.random((181, 263)) < 0.3
+    weights = np.array([0.2126, 0.7152, 0.0722])
+    for roi in (None, mask):
+        pixels = radiance.reshape(-1, 3) if roi is None else radiance[roi]
+        expected = float(pixels.astype(np.float64).mean(axis=0) @ weights)
+        threads = numba.get_num_threads()
+        try:
+            numba.set_num_threads(1)
+            one = metered_luminance(radiance, roi)
+        finally:
+            numba.set_num_threads(threads)
+        assert metered_luminance(radiance, roi) == one
+        assert one == pytest.approx(expected, rel=1e-12)
+
+
 def test_full_frame_metering_with_sun_darkens_the_cart() -> None:
     """Fig. 3.30b: metering the full frame, the sun drives the exposure down and the cart
     goes dark (here below a tenth of the target)."""
