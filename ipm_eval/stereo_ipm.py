@@ -141,20 +141,23 @@ class SGBMConfig:
     ``ipm``): three frames of the default scenario's IPM pair — the half-full cart, a pile
     on the bare floor (120 s) and the cart heaped above its rim near the camera (300 s) —
     over 640×360 / 960×540 / 1280×720, SGBM / SGBM_3WAY / HH4, numDisparities 32 / 64 /
-    128 (at 1280 px, scaled with the width) and blocks 3 / 5 / 7. At the camera's 1280×720
-    (2026-12-13, 2 cores, extractor ms / MAE over seen cells / coverage):
+    128 (at 1280 px, scaled with the width) and blocks 3 / 5 / 7, SGBM on the window the
+    opening needs. At the camera's 1280×720 (2026-12-13, 2 cores, extractor ms / MAE over
+    seen cells / coverage):
 
     ==========  =====================================================
-    SGBM_3WAY   nd 32: 61–80 ms, 9.7–11.1 cm (the heaped frame's grain is nearer than
-                f·B/32 ≈ 1.9 m and reads 26 cm off); nd 64: 83–110 ms, 1.60–1.78 cm;
-                nd 128: 120–137 ms, 1.05–1.20 cm, coverage 0.64–0.65
-    SGBM        nd 64: 165–168 ms, 1.26–1.69 cm; nd 128: 260–268 ms, 1.09–1.16 cm
-    HH4         nd 64: 210–220 ms, 1.40–1.72 cm; nd 128: 324–349 ms, 1.07–1.27 cm
+    SGBM_3WAY   nd 32: 40–45 ms, 8.9–10.6 cm (the heaped frame's grain is nearer than
+                f·B/32 ≈ 1.9 m and reads 24–29 cm off); nd 64: 55–58 ms, 1.27–1.68 cm;
+                nd 128: 58–67 ms, 1.10–1.20 cm, coverage 0.64–0.66
+    SGBM        nd 64: 74–75 ms, 1.48–1.50 cm; nd 128: 117–121 ms, 1.14–1.32 cm
+    HH4         nd 64: 108–115 ms, 1.07–1.77 cm; nd 128: 144–164 ms, 1.08–1.25 cm
     ==========  =====================================================
 
-    The Pareto front over (ms, MAE) among settings with coverage >= 0.6 holds, at
-    1280×720, only SGBM_3WAY with 128 disparities and block 5 (120 ms, 1.05 cm, 0.65):
-    the default. Its 4 fixed stripes also make it deterministic whatever the thread count.
+    On the Pareto front over (ms, MAE) among settings with coverage >= 0.6 at 1280×720:
+    SGBM_3WAY nd 64 (blocks 3, 7), nd 128 (blocks 5, 3) and HH4 nd 64 block 3. The default,
+    SGBM_3WAY with 128 disparities and block 5 (58.5 ms, 1.12 cm, 0.65), is the front's
+    fastest setting within 0.05 cm of its best MAE; its 4 fixed stripes also make it
+    deterministic whatever the thread count.
     The left-right check is ``disp12_max_diff`` = 1 px; the texture filter and the cell
     statistic remove most of what it would.
     """
