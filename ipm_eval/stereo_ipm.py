@@ -111,9 +111,9 @@ MIN_TEXTURE_GREY = 3.0
 #: rows, each aggregated top-down from a start a tenth of its height above it, so a short
 #: window starts its paths with little context: rows matter, columns do not. Measured with
 #: ``grainsim evaluate-frames default`` (24 frames at 1280 × 720, mean MAE over the six
-#: conditions): the whole image 2.35 cm, 48 rows 2.41 cm, 16 rows 2.61 cm; on the three
-#: frames of ``python -m benchmark ipm``, 1.05 / 1.08 / 1.25 cm, the window covering
-#: 37-47 % of the image there (30-38 % with 16 rows).
+#: conditions, these two constants set by hand for the other rows): the whole image
+#: 2.35 cm, 48 rows 2.41 cm, 16 rows 2.61 cm. On the three frames of
+#: ``python -m benchmark ipm`` the window with 48 rows covers 37-47 % of the image.
 SGBM_WINDOW_PAD_ROWS_PX = 48
 SGBM_WINDOW_PAD_COLUMNS_PX = 16
 #: Fixed-point bits of the opening polygon's vertices (cv2.fillConvexPoly ``shift``).
@@ -222,15 +222,21 @@ def _matcher(config: SGBMConfig) -> cv2.StereoSGBM:
     return config.new_matcher()
 
 
-def _grey(image: np.ndarray, name: str) -> np.ndarray:
+def _check_u8(image: np.ndarray, name: str) -> np.ndarray:
+    """``image`` as an array, checked to be an (H, W, 3) RGB or (H, W) grey uint8 image."""
     a = np.asarray(image)
     if a.dtype != np.uint8:
         raise ValueError(f"{name} must be uint8, got dtype {a.dtype}")
-    if a.ndim == 3 and a.shape[2] == 3:
+    if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 3)):
+        raise ValueError(f"{name} must have shape (H, W, 3) or (H, W), got {a.shape}")
+    return a
+
+
+def _grey(image: np.ndarray, name: str) -> np.ndarray:
+    a = _check_u8(image, name)
+    if a.ndim == 3:
         return cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_RGB2GRAY)
-    if a.ndim == 2:
-        return np.ascontiguousarray(a)
-    raise ValueError(f"{name} must have shape (H, W, 3) or (H, W), got {a.shape}")
+    return np.ascontiguousarray(a)
 
 
 def _check_pose(T: np.ndarray, name: str) -> np.ndarray:
@@ -480,8 +486,7 @@ class StereoIPM:
     ) -> StereoIPMResult:
         """As :meth:`process`, with the disparity and the reason for the status."""
         shape = (stereo.height, stereo.width)
-        for name, image in (("left_u8", left_u8), ("right_u8", right_u8)):
-            _grey(image[:1, :1], name)  # dtype and layout
+        left_u8, right_u8 = _check_u8(left_u8, "left_u8"), _check_u8(right_u8, "right_u8")
         if left_u8.shape[:2] != shape or right_u8.shape[:2] != shape:
             raise ValueError(
                 f"left_u8 and right_u8 must be {shape[0]} × {shape[1]} px (the stereo rig), "

@@ -152,13 +152,36 @@ class FrameInfo:
 
 @dataclass(frozen=True)
 class _View:
-    """Per-frame camera numbers: float32 position split, rotation, projection."""
+    """One view of a frame: the camera (intrinsics, size, float32 position split,
+    rotation, projection to its far plane) and the outputs asked of it."""
 
+    K: np.ndarray
+    width: int
+    height: int
     cam_pos: np.ndarray
     cam_hi: np.ndarray
     cam_lo: np.ndarray
     R_world_cam: np.ndarray
+    far: float
     clip: np.ndarray
+    asked: tuple[str, ...]
+
+    @classmethod
+    def of(
+        cls,
+        K: np.ndarray,
+        width: int,
+        height: int,
+        T_world_cam: np.ndarray,
+        asked: tuple[str, ...],
+        scene_box: np.ndarray,
+    ) -> _View:
+        cam_pos = T_world_cam[:3, 3].copy()
+        R = T_world_cam[:3, :3]
+        far = Rasterizer._far(scene_box - cam_pos, R)
+        cam_hi, cam_lo = _split_f32(cam_pos)
+        clip = clip_from_cam(K, width, height, NEAR_M, far)
+        return cls(K, width, height, cam_pos, cam_hi, cam_lo, R, far, clip, asked)
 
     def seen(self, drawn: list[tuple[MeshPart, PartBuffers]]) -> list[tuple[MeshPart, PartBuffers]]:
         """The parts of ``drawn`` whose boxes may reach the view volume (the others have
@@ -349,9 +372,10 @@ class Rasterizer:
             ``labels``: (H, W) uint8 :class:`~render.geometry.Label`, ``SKY`` where nothing.
             Row 0 is the top of the image.
         """
-        return self.render_views(world, [camera], [outputs], scene=scene, lights=lights, copy=copy)[
-            0
-        ]
+        (frame,) = self.render_views(
+            world, [camera], [outputs], scene=scene, lights=lights, copy=copy
+        )
+        return frame
 
     def render_views(
         self,
@@ -469,95 +493,80 @@ class Rasterizer:
         drawn = [(part, self._meshes[part]) for part in scene.parts]
         drawn = [(part, entry) for part, entry in drawn if entry.n_indices]
         box = self._scene_box([entry for _, entry in drawn])
-        frames = []
-        for K, width, height, T_world_cam, asked in views:
-            cam_pos = T_world_cam[:3, 3].copy()
-            far = self._far(box - cam_pos, T_world_cam[:3, :3])
-            cam_hi, cam_lo = _split_f32(cam_pos)
-            view = _View(
-                cam_pos,
-                cam_hi,
-                cam_lo,
-                T_world_cam[:3, :3],
-                clip_from_cam(K, width, height, NEAR_M, far),
-            )
-            frames.append((K, width, height, view, asked, far))
+        frames = [_View.of(*view, box) for view in views]
 
         shadow: ShadowFit | None = None
-        lit = [f for f in frames if "rgb" in f[4]]
+        lit = [view for view in frames if "rgb" in view.asked]
         if rig is not None and rig.has_sun and rig.shadows and drawn and lit:
             shadow = self._shadow_pass(gl, drawn, lit, box, rig)
 
         targets = []
-        for slot, (K, width, height, view, asked, far) in enumerate(frames):
-            target = self._target(gl, width, height, slot)
+        for slot, view in enumerate(frames):
+            target = self._target(gl, view.width, view.height, slot)
             targets.append(target)
             gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, target.fbo)
-            gl.glViewport(0, 0, width, height)
+            gl.glViewport(0, 0, view.width, view.height)
             gl.glDisable(gl.GL_BLEND)
             gl.glDisable(gl.GL_CULL_FACE)
             gl.glEnable(gl.GL_DEPTH_TEST)
             gl.glDepthFunc(gl.GL_LESS)
             gl.glDepthMask(gl.GL_TRUE)
-            self._draw_buffers(gl, asked)
+            self._draw_buffers(gl, view.asked)
             gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
             gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, dtype=np.float32))
             gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
             gl.glClearBufferuiv(gl.GL_COLOR, 2, np.zeros(4, dtype=np.uint32))
 
             seen = view.seen(drawn)
-            if rig is not None and asked == ("rgb",):
+            shaded = rig is not None and "rgb" in view.asked
+            one_pass = shaded and view.asked == ("rgb",)
+            variants = 0
+            if one_pass:
                 # Colour alone: one lit pass, nearest parts first, so the depth test rejects
                 # most hidden fragments before they are shaded; every pixel ends with the
                 # nearest surface's radiance, as with the depth pre-pass below (where two
                 # parts lie within one depth-buffer step the first drawn wins here, the
                 # last shaded there).
-                self._draw_buffers(gl, ("rgb",))
-                view_shadow = None if shadow is None else shadow.seen_from(view.cam_pos)
-                variants = self._lit_pass(gl, view.nearest_first(seen), view, rig, view_shadow)
-                gl.glDepthFunc(gl.GL_LEQUAL)
-                gl.glDepthMask(gl.GL_FALSE)
-                self._sky_pass(gl, rig, K, view.R_world_cam)
-                gl.glDepthMask(gl.GL_TRUE)
-                gl.glDepthFunc(gl.GL_LESS)
-            elif rig is not None and "rgb" in asked:
-                # Depth and labels: the first surface along each pixel's ray wins (GL_LESS;
-                # scene order on exact ties).
+                seen = view.nearest_first(seen)
+            else:
+                # Depth and labels (the whole job without "rgb"): the first surface along
+                # each pixel's ray wins (GL_LESS; scene order on exact ties).
                 self._cheap_pass(gl, seen, view)
-                # Shade each visible pixel once: GL_EQUAL against the depth just written, so
-                # overdraw costs only the cheap pass. Both passes run SCENE_VERTEX, whose
-                # gl_Position is invariant, so their depths are bit-identical.
+            if shaded:
+                assert rig is not None
+                if not one_pass:
+                    # Shade each visible pixel once: GL_EQUAL against the depth just
+                    # written, so overdraw costs only the cheap pass. Both passes run
+                    # SCENE_VERTEX, whose gl_Position is invariant, so their depths are
+                    # bit-identical.
+                    gl.glDepthFunc(gl.GL_EQUAL)
+                    gl.glDepthMask(gl.GL_FALSE)
                 self._draw_buffers(gl, ("rgb",))
-                gl.glDepthFunc(gl.GL_EQUAL)
-                gl.glDepthMask(gl.GL_FALSE)
                 view_shadow = None if shadow is None else shadow.seen_from(view.cam_pos)
                 variants = self._lit_pass(gl, seen, view, rig, view_shadow)
                 gl.glDepthFunc(gl.GL_LEQUAL)
-                self._sky_pass(gl, rig, K, view.R_world_cam)
-                gl.glDepthMask(gl.GL_TRUE)
-                gl.glDepthFunc(gl.GL_LESS)
-            else:
-                # Depth and labels only: the whole job.
-                self._cheap_pass(gl, seen, view)
-                variants = 0
+                gl.glDepthMask(gl.GL_FALSE)
+                self._sky_pass(gl, rig, view.K, view.R_world_cam)
+            gl.glDepthMask(gl.GL_TRUE)
+            gl.glDepthFunc(gl.GL_LESS)
             self.last_frame = FrameInfo(
-                outputs=asked,
-                program="lit" if rig is not None and "rgb" in asked else "cheap",
+                outputs=view.asked,
+                program="lit" if shaded else "cheap",
                 lit_variants=variants,
-                shadow_pass=shadow is not None and "rgb" in asked,
-                sky_pass=rig is not None and "rgb" in asked,
+                shadow_pass=shadow is not None and shaded,
+                sky_pass=shaded,
                 uploads=uploads,
                 freed=freed,
                 draws=len(drawn),
                 near_m=NEAR_M,
-                far_m=far,
+                far_m=view.far,
                 shadow_texel_m=shadow.texel_m if shadow is not None else math.nan,
             )
 
         out = []
-        for target, (_, _, _, _, asked, _) in zip(targets, frames, strict=True):
+        for target, view in zip(targets, frames, strict=True):
             arrays = {}
-            for name in asked:
+            for name in view.asked:
                 array = target.read(gl, name)
                 arrays[name] = array.copy() if copy else array
             out.append(arrays)
@@ -687,21 +696,21 @@ class Rasterizer:
         self,
         gl: Any,
         drawn: list[tuple[MeshPart, PartBuffers]],
-        frames: list[tuple[np.ndarray, int, int, _View, tuple[str, ...], float]],
+        views: list[_View],
         box: np.ndarray,
         rig: LightRig,
     ) -> ShadowFit | None:
         """Render the sun's shadow map fitted to the region the views see, relative to
         the first view (None: nothing seen)."""
-        view = frames[0][3]
+        view = views[0]
         box_rel = box - view.cam_pos
         visible = np.concatenate(
             [
                 visible_region_points(
-                    K, width, height, v.R_world_cam, box - v.cam_pos, NEAR_M,
+                    v.K, v.width, v.height, v.R_world_cam, box - v.cam_pos, NEAR_M,
                     self.shadow_distance_m,
                 ) + (v.cam_pos - view.cam_pos)
-                for K, width, height, v, _, _ in frames
+                for v in views
             ]
         )  # fmt: skip
         if len(visible) == 0:

@@ -45,13 +45,6 @@ def check_radiance(radiance: np.ndarray, name: str = "radiance") -> np.ndarray:
     return arr
 
 
-def _check_image(radiance: np.ndarray, name: str = "radiance") -> np.ndarray:
-    arr = check_radiance(radiance, name)
-    if arr.ndim != 3 or arr.shape[2] != 3:
-        raise ValueError(f"{name} must have shape (H, W, 3), got {arr.shape}")
-    return arr
-
-
 def metered_luminance(radiance: np.ndarray, roi_mask: np.ndarray | None = None) -> float:
     """Mean linear luminance of ``radiance`` over ``roi_mask``, renderer units.
 
@@ -60,7 +53,12 @@ def metered_luminance(radiance: np.ndarray, roi_mask: np.ndarray | None = None) 
     nothing falls back to its whole frame). Accumulates in float64; +inf in the region
     gives +inf.
     """
-    arr = _check_image(radiance)
+    arr = np.asarray(radiance)
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"radiance must be a numeric array, got dtype {arr.dtype}")
+    if arr.ndim != 3 or arr.shape[2] != 3:
+        raise ValueError(f"radiance must have shape (H, W, 3), got {arr.shape}")
+    arr = arr.astype(np.float32, copy=False)
     mask: np.ndarray | None = None
     if roi_mask is not None:
         mask = np.asarray(roi_mask)
@@ -76,6 +74,8 @@ def metered_luminance(radiance: np.ndarray, roi_mask: np.ndarray | None = None) 
         _NO_MASK if mask is None else np.ascontiguousarray(mask),
         mask is not None,
     ).sum(axis=0)
+    if sums[4]:  # NaN or negative values, counted in the same pass
+        check_radiance(arr)  # raises, naming which
     return sum(weight * float(sums[c] / sums[3]) for c, weight in enumerate(LUMA_WEIGHTS))
 
 
@@ -85,22 +85,25 @@ _NO_MASK = np.ones((1, 1), dtype=np.bool_)
 
 @numba.njit(cache=True, parallel=True, nogil=True)
 def _row_sums(radiance: np.ndarray, mask: np.ndarray, masked: bool) -> np.ndarray:
-    """(H, 4) float64: per row, the sums of R, G and B over its pixels (those of ``mask``
-    when ``masked``) and their count. Rows run in parallel, each summed in order, so the
-    result does not depend on the thread count."""
+    """(H, 5) float64: per row, the sums of R, G and B over its pixels (those of ``mask``
+    when ``masked``), their count, and the count of values in the whole row that are NaN
+    or negative. Rows run in parallel, each summed in order, so the result does not depend
+    on the thread count."""
     h, w, _ = radiance.shape
-    out = np.zeros((h, 4))
+    out = np.zeros((h, 5))
     for v in numba.prange(h):
         r = g = b = 0.0
-        n = 0
+        n = bad = 0
         for u in range(w):
+            x, y, z = radiance[v, u, 0], radiance[v, u, 1], radiance[v, u, 2]
+            bad += (not x >= 0.0) + (not y >= 0.0) + (not z >= 0.0)
             if masked and not mask[v, u]:
                 continue
-            r += radiance[v, u, 0]
-            g += radiance[v, u, 1]
-            b += radiance[v, u, 2]
+            r += x
+            g += y
+            b += z
             n += 1
-        out[v, 0], out[v, 1], out[v, 2], out[v, 3] = r, g, b, n
+        out[v, 0], out[v, 1], out[v, 2], out[v, 3], out[v, 4] = r, g, b, n, bad
     return out
 
 

@@ -175,6 +175,12 @@ def test_radiance_validation() -> None:
         check_radiance(-bad[..., :1] - 1)
     with pytest.raises(ValueError, match=r"radiance must have shape \(H, W, 3\)"):
         metered_luminance(np.zeros((3, 3)))
+    negative = np.ones((3, 3, 3), np.float32)
+    negative[2, 2, 0] = -1.0
+    roi = np.zeros((3, 3), dtype=bool)
+    roi[0, 0] = True  # the bad value lies outside the metered region: still an error
+    with pytest.raises(ValueError, match="radiance must be >= 0"):
+        metered_luminance(negative, roi)
     assert check_radiance(np.ones((2, 2), np.float64)).dtype == np.float32
 
 
