@@ -134,6 +134,13 @@ class Reporter:
         command = f"python -m benchmark {name}" + (" --quick" if quick else "")
         return f"`{command}` — {machine}"
 
+    def write_results(self, args: argparse.Namespace, name: str, *parts: str) -> None:
+        """With ``--results``, write the ``## name`` section: the :meth:`provenance` line,
+        then ``parts``, paragraphs apart. Without it, nothing."""
+        if args.results is not None:
+            header = self.provenance(name, bool(args.quick))
+            self.write_section(Path(args.results), name, "\n\n".join((header, *parts)))
+
     def write_section(self, path: Path, name: str, body: str) -> None:
         """Replace the ``## name`` section of the markdown file ``path`` by ``body`` (the
         text under the heading), leaving every other section as it was; append the section

@@ -148,13 +148,11 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         [[_fmt(r[c[0]]) for c in columns] for r in figures["resolutions"]],
     )
     reporter.line(table)
-    if args.results is not None:
-        header = reporter.provenance("camera", bool(args.quick))
-        note = (
-            f"Stereo pair of the IPM rig (130°, 0.20 m) on the default scene at t = "
-            f"{SCENE_TIME_S:g} s; dust+rain: {DUST_COUNT} small dust particles and "
-            f"{RAIN_COUNT} raindrops on the lens."
-        )
-        reporter.write_section(args.results, "camera", f"{header}\n\n{note}\n\n{table}")
+    note = (
+        f"Stereo pair of the IPM rig (130°, 0.20 m) on the default scene at t = "
+        f"{SCENE_TIME_S:g} s; dust+rain: {DUST_COUNT} small dust particles and "
+        f"{RAIN_COUNT} raindrops on the lens."
+    )
+    reporter.write_results(args, "camera", note, table)
     reporter.figures(figures)
     return 0

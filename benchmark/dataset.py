@@ -252,21 +252,19 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     ]
     table = reporter.table(["figure", "frames/s or ratio", "target"], rows)
     reporter.line(table)
-    if args.results is not None:
-        header = reporter.provenance("dataset", bool(args.quick))
-        note = (
-            f"{figures['frames']} frames of the default scenario: IPM stereo rig at "
-            f"{figures['resolution']} (images, depth, disparity, labels), OS0-64 LiDAR by "
-            f"raycast, ground-truth heightmap; {THREADS_PER_WORKER} rendering thread per "
-            "worker; workers warmed up before timing; the three configurations are timed in "
-            f"turn {figures['repeats']} times and each figure is the best. CPU share = worker "
-            f"CPU time / (workers × wall time) of that run: below 1, other work on the machine "
-            f"took the cores. Peer: two separate Python processes (no pool) each making every "
-            f"other frame, timed in the same turns: the scaling a pool could reach on the "
-            f"machine as it was. The 1-worker run "
-            f"uses one worker process of the same kind. 1-minute load average at the end: "
-            f"{os.getloadavg()[0]:.2f} (other work on the machine lowers the 2-worker figures)."
-        )
-        reporter.write_section(args.results, "dataset", f"{header}\n\n{note}\n\n{table}")
+    note = (
+        f"{figures['frames']} frames of the default scenario: IPM stereo rig at "
+        f"{figures['resolution']} (images, depth, disparity, labels), OS0-64 LiDAR by "
+        f"raycast, ground-truth heightmap; {THREADS_PER_WORKER} rendering thread per "
+        "worker; workers warmed up before timing; the three configurations are timed in "
+        f"turn {figures['repeats']} times and each figure is the best. CPU share = worker "
+        f"CPU time / (workers × wall time) of that run: below 1, other work on the machine "
+        f"took the cores. Peer: two separate Python processes (no pool) each making every "
+        f"other frame, timed in the same turns: the scaling a pool could reach on the "
+        f"machine as it was. The 1-worker run "
+        f"uses one worker process of the same kind. 1-minute load average at the end: "
+        f"{os.getloadavg()[0]:.2f} (other work on the machine lowers the 2-worker figures)."
+    )
+    reporter.write_results(args, "dataset", note, table)
     reporter.figures(figures)
     return 0

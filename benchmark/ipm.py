@@ -400,19 +400,16 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     reporter.line(front)
     reporter.line()
     reporter.line(summary)
-    if args.results is not None:
-        header = reporter.provenance("ipm", bool(quick))
-        note = (
-            f"Frames: {', '.join(figures['frames'])} (default scenario's IPM stereo rig, "
-            f"130°, 0.20 m, images formed with seed 0); OpenCV {figures['opencv']}, "
-            f"{figures['opencv_threads']} threads. ms: best of {figures['repeats']} runs, "
-            "mean over the frames; extractor = `StereoIPM.process` (RGB pair in), raw = "
-            "`StereoSGBM.compute` on the grey pair; nd scaled with the width (32/64/128 at "
-            f"1280 px). MAE over seen cells and coverage against the true 5 cm heightmap, "
-            f"mean over the frames. Pareto over (ms, MAE) among coverage >= {MIN_COVERAGE:g}."
-            f" Plot: `{plot_path.name}`."
-        )
-        body = f"{header}\n\n{note}\n\n{table}\n\nPareto front:\n\n{front}\n\n{summary}"
-        reporter.write_section(args.results, "ipm", body)
+    note = (
+        f"Frames: {', '.join(figures['frames'])} (default scenario's IPM stereo rig, "
+        f"130°, 0.20 m, images formed with seed 0); OpenCV {figures['opencv']}, "
+        f"{figures['opencv_threads']} threads. ms: best of {figures['repeats']} runs, "
+        "mean over the frames; extractor = `StereoIPM.process` (RGB pair in), raw = "
+        "`StereoSGBM.compute` on the grey pair; nd scaled with the width (32/64/128 at "
+        f"1280 px). MAE over seen cells and coverage against the true 5 cm heightmap, "
+        f"mean over the frames. Pareto over (ms, MAE) among coverage >= {MIN_COVERAGE:g}."
+        f" Plot: `{plot_path.name}`."
+    )
+    reporter.write_results(args, "ipm", note, table, f"Pareto front:\n\n{front}", summary)
     reporter.figures(figures)
     return 0

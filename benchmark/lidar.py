@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -191,8 +190,6 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     )
     reporter.line(table)
     reporter.line(summary)
-    if args.results is not None:
-        header = reporter.provenance("lidar", bool(args.quick))
-        reporter.write_section(Path(args.results), "lidar", f"{header}\n\n{table}\n\n{summary}")
+    reporter.write_results(args, "lidar", table, summary)
     reporter.figures(figures)
     return 0

@@ -88,18 +88,16 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         ],
         ["ground_truth", f"{figures['rtf_ground_truth']:.0f}", f"{TARGET_RTF_GROUND_TRUTH:g}"],
     ]
-    if args.results is not None:
-        table = reporter.table(["perception", "real-time factor", "target"], rows)
-        body = (
-            f"{reporter.provenance('loop', bool(args.quick))}\n\n{table}\n\n"
-            "Per stereo+fusion tick (ms): "
-            + ", ".join(f"{k} {v:.0f}" for k, v in ms.items())
-            + f" (the best run). Stereo: {figures['stereo_duration_s']:g} s simulated, "
-            f"runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])}; ground truth: "
-            f"the full {SCENARIO}, runs at {_factors(figures['rtf_ground_truth_runs'])}. "
-            "The figure is the best run: the machine is shared."
-        )
-        reporter.write_section(args.results, "loop", body)
+    table = reporter.table(["perception", "real-time factor", "target"], rows)
+    note = (
+        "Per stereo+fusion tick (ms): "
+        + ", ".join(f"{k} {v:.0f}" for k, v in ms.items())
+        + f" (the best run). Stereo: {figures['stereo_duration_s']:g} s simulated, "
+        f"runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])}; ground truth: "
+        f"the full {SCENARIO}, runs at {_factors(figures['rtf_ground_truth_runs'])}. "
+        "The figure is the best run: the machine is shared."
+    )
+    reporter.write_results(args, "loop", table, note)
     reporter.figures(figures)
     return 0
 

@@ -190,8 +190,6 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     )
     reporter.line(table)
     reporter.line(summary)
-    if args.results is not None:
-        header = reporter.provenance("render", bool(args.quick))
-        reporter.write_section(args.results, "render", f"{header}\n\n{table}\n\n{summary}")
+    reporter.write_results(args, "render", table, summary)
     reporter.figures(figures)
     return 0
