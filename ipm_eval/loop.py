@@ -25,11 +25,13 @@ itself out (``metrics.json``, ``series.csv``, figures).
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -133,12 +135,21 @@ def run_loop(
     *,
     on_tick: Callable[[float], None] | None = None,
     recorder: Any | None = None,
+    full_frames: bool = False,
+    sense_ahead: bool = True,
 ) -> LoopResult:
     """Run the closed loop over the scenario's duration.
 
     ``perception``: the source (default ``scenario.perception.source``). ``on_tick``: called
     with the time after every tick (progress). ``recorder``: an object with
     ``log_tick(t_s, world, obs, estimate, frame)`` (a rerun recording), or None.
+    ``full_frames``: form every pixel of the stereo images even when the perception
+    reads only a window of them (``stereo_window``, :mod:`ipm_eval.perception`) — the
+    same result, slower; always so with a recorder, whose recording shows the images.
+    ``sense_ahead``: render and sense tick k + 1 in a worker thread while tick k is
+    perceived and controlled, on the guess that the command stays (dropped when it does
+    not) — the same result; False senses every tick after the last one's control.
+    ``metrics["ticks_sensed_ahead"]`` counts the guesses kept.
     """
     source = scenario.perception.source if perception is None else perception
     fused = source == "stereo+fusion"
@@ -182,129 +193,186 @@ def run_loop(
         model_only = ModelOnlyEstimator(cart, grain, flow0, **kwargs)
 
     capturer = lidar = None
+    window_of = None
     if "stereo" in ipm.sensors:
         from sensors.capture import StereoCapturer
 
         base = Path(s.source).parent if s.source else None
         capturer = StereoCapturer(s.camera(spec.camera), base_dir=base)
+        if not full_frames and recorder is None:
+            window_of = getattr(ipm, "stereo_window", None)
     if "lidar" in ipm.sensors:
         lidar = _lidar(s)
 
     series: dict[str, list[Any]] = {c: [] for c in SERIES_COLUMNS}
     auger_on = False
     auto_stops = 0
+    ahead_kept = 0
     last_obs: IPMOutput | None = None
     last_fused = last_model = None
     stage_s = dict.fromkeys(("sensors", "perception", "fusion_and_control", "plant"), 0.0)
-    wall_start = time.perf_counter()
     from ipm_eval.stereo_ipm import StreamState
     from sensors.capture import frame_rng
 
-    for k in range(n_ticks + 1):
-        t = k * period
-        boot_x = geometry.boot_x_cart_m(sync.position_m)
-        boot = (boot_x, boot_y, boot_z)
-        impact = model.impact_point(boot)
-        flow = flow_m3s if auger_on else 0.0
-        surface = model.heightmap
-        truth_msg = IPMOutput.from_heightmap(surface, cart, "active", t, impact)
-        world = compose_world(s, t, surface, boot, flow, impact)
-        boot_x_measured = _gnss_boot_x(gnss, t, world, s)
-        stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, auger_on)
-        frame = None
-        if spec.in_outage(t):
-            obs = IPMOutput.not_ready(t)
-        else:
-            clock = time.perf_counter()
-            frame = PerceptionFrame(
-                t_s=t,
-                cart=cart,
-                T_world_cart=world.T_world_cart,
-                stream=stream,
-                stereo=None if capturer is None else capturer.capture(world, frame_rng(s.seed, k)),
-                lidar_points_cart=None if lidar is None else lidar(world, frame_rng(s.seed, k)),
-                truth=surface if "truth" in ipm.sensors else None,
-                truth_impact_xy_m=impact if "truth" in ipm.sensors else None,
-                truth_ipm=truth_msg if "truth" in ipm.sensors else None,
-            )
-            stage_s["sensors"] += time.perf_counter() - clock
-            clock = time.perf_counter()
-            obs = ipm.observe(frame)
-            stage_s["perception"] += time.perf_counter() - clock
-        if obs.status == "active":
-            last_obs = obs
-        ok = obs.status == "active"
-        clock = time.perf_counter()
-
-        if fusion is not None and model_only is not None:
-            est = fusion.update(t, obs, np.array(boot), auger_on)
-            base_est = model_only.update(t, obs, np.array(boot), auger_on)
-            last_fused, last_model = est, base_est
-            heights = est.heights_m if est.initialised else (obs.heights_m if ok else None)
-            command = controller.update(
-                t,
-                heights,
-                ok or est.initialised,
-                boot_x_measured,
-                obs.impact_cell,
-                heights_from_fusion=est.initialised,
-            )
-        else:
-            command = controller.update(
-                t, obs.heights_m if ok else None, ok, boot_x_measured, obs.impact_cell
-            )
-        if auger_on and not command.auger_on and command.reason == "perception_lost":
-            auto_stops += 1
-        auger_on = command.auger_on
-        nudges = movement.step(t, command.desired_x_cart_m, boot_x_measured)
-        if nudges:
-            sync.nudge(nudges)
-        stage_s["fusion_and_control"] += time.perf_counter() - clock
-
-        truth = truth_msg.heights_m
-        cell = truth_msg.impact_cell
-        mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
-        if cell is not None:
-            if last_obs is not None:  # camera only: the last active message, held
-                mae["camera"] = _nmae(last_obs.heights_m, truth, cell, p_mae, q_mae)
-            if last_fused is not None and last_fused.initialised and last_model is not None:
-                mae["fusion"] = _nmae(last_fused.heights_m, truth, cell, p_mae, q_mae)
-                mae["model_only"] = _nmae(last_model.heights_m, truth, cell, p_mae, q_mae)
-        _append(
-            series,
-            t_s=round(t, 6),
-            boot_x_m=boot_x,
-            boot_x_measured_m=boot_x_measured,
-            desired_x_m=command.desired_x_cart_m,
-            commanded_x_m=geometry.boot_x_cart_m(movement.commanded_m),
-            auger_on=int(auger_on),
-            reason=command.reason,
-            row="" if command.row is None else command.row,
-            status=obs.status,
-            mae_camera_m=mae["camera"],
-            mae_model_only_m=mae["model_only"],
-            mae_fusion_m=mae["fusion"],
-            in_cart_bu=model.grain_volume_m3 / BUSHEL_M3,
-            spilled_bu=model.spilled_m3 / BUSHEL_M3,
-        )
-        if recorder is not None:
-            recorder.log_tick(t, world, obs, last_fused, frame)
-        if on_tick is not None:
-            on_tick(t)
-        if k == n_ticks:
-            break
+    def advance(plant: _Plant, auger_on: bool) -> float:
+        """One perception period of the plant, in place; returns its wall time, s."""
         clock = time.perf_counter()
         for _ in range(n_sub):
-            boot_x = geometry.boot_x_cart_m(sync.position_m)
-            model.step((boot_x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
-            sync.step(dt)
-        stage_s["plant"] += time.perf_counter() - clock
+            x = geometry.boot_x_cart_m(plant.sync.position_m)
+            plant.model.step((x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
+            plant.sync.step(dt)
+        return time.perf_counter() - clock
+
+    def sense(k: int, plant: _Plant, auger_on: bool, plant_s: float) -> _Tick:
+        """Tick ``k``'s world from the plant and what the sensors make of it."""
+        t = k * period
+        boot = (geometry.boot_x_cart_m(plant.sync.position_m), boot_y, boot_z)
+        impact = plant.model.impact_point(boot)
+        surface = plant.model.heightmap
+        world = compose_world(s, t, surface, boot, flow_m3s if auger_on else 0.0, impact)
+        tick = _Tick(k, t, plant, boot, impact, surface, world, plant_s=plant_s)
+        clock = time.perf_counter()
+        if not spec.in_outage(t):
+            if capturer is not None:
+                window = None
+                if window_of is not None:
+                    window = window_of(capturer.rig(world), world.T_world_cart, cart)
+                tick.stereo = capturer.capture(world, frame_rng(s.seed, k), window=window)
+            if lidar is not None:
+                tick.lidar_points = lidar(world, frame_rng(s.seed, k))
+        tick.sensors_s = time.perf_counter() - clock
+        return tick
+
+    def ahead(k: int, plant: _Plant, auger_on: bool) -> _Tick:
+        """Tick ``k`` sensed ahead, on the assumption that the controller keeps the auger
+        as it is and sends no nudge (``plant``: a copy, advanced here)."""
+        return sense(k, plant, auger_on, advance(plant, auger_on))
+
+    # Rendered sensors take most of a tick; they sense tick k + 1 in a worker while tick k
+    # is perceived and controlled, from a copy of the plant advanced as if the command
+    # stays (the auger as it was, no nudge: ~97 % of the presets' ticks). When it does not,
+    # the guess is dropped and tick k + 1 is sensed again from the true plant: the run is
+    # the same either way.
+    rendered = capturer is not None or lidar is not None
+    workers = ThreadPoolExecutor(1) if sense_ahead and rendered else None
+    wall_start = time.perf_counter()
+    tick = sense(0, _Plant(model, sync), auger_on, 0.0)
+    try:
+        for k in range(n_ticks + 1):
+            t, world, boot, impact = tick.t, tick.world, tick.boot, tick.impact
+            surface, plant = tick.surface, tick.plant
+            model = plant.model
+            stage_s["sensors"] += tick.sensors_s
+            stage_s["plant"] += tick.plant_s
+            boot_x = boot[0]
+            truth_msg = IPMOutput.from_heightmap(surface, cart, "active", t, impact)
+            boot_x_measured = _gnss_boot_x(gnss, t, world, s)
+            stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, auger_on)
+            guess: tuple[Future[_Tick], bool, Any] | None = None
+            if workers is not None and k < n_ticks:
+                lens = None if capturer is None else capturer.lens_state()
+                guess = (workers.submit(ahead, k + 1, plant.copy(), auger_on), auger_on, lens)
+            frame = None
+            if spec.in_outage(t):
+                obs = IPMOutput.not_ready(t)
+            else:
+                frame = PerceptionFrame(
+                    t_s=t,
+                    cart=cart,
+                    T_world_cart=world.T_world_cart,
+                    stream=stream,
+                    stereo=tick.stereo,
+                    lidar_points_cart=tick.lidar_points,
+                    truth=surface if "truth" in ipm.sensors else None,
+                    truth_impact_xy_m=impact if "truth" in ipm.sensors else None,
+                    truth_ipm=truth_msg if "truth" in ipm.sensors else None,
+                )
+                clock = time.perf_counter()
+                obs = ipm.observe(frame)
+                stage_s["perception"] += time.perf_counter() - clock
+            if obs.status == "active":
+                last_obs = obs
+            ok = obs.status == "active"
+            clock = time.perf_counter()
+
+            if fusion is not None and model_only is not None:
+                est = fusion.update(t, obs, np.array(boot), auger_on)
+                base_est = model_only.update(t, obs, np.array(boot), auger_on)
+                last_fused, last_model = est, base_est
+                heights = est.heights_m if est.initialised else (obs.heights_m if ok else None)
+                command = controller.update(
+                    t,
+                    heights,
+                    ok or est.initialised,
+                    boot_x_measured,
+                    obs.impact_cell,
+                    heights_from_fusion=est.initialised,
+                )
+            else:
+                command = controller.update(
+                    t, obs.heights_m if ok else None, ok, boot_x_measured, obs.impact_cell
+                )
+            if auger_on and not command.auger_on and command.reason == "perception_lost":
+                auto_stops += 1
+            auger_on = command.auger_on
+            nudges = movement.step(t, command.desired_x_cart_m, boot_x_measured)
+            if nudges:
+                plant.sync.nudge(nudges)
+            stage_s["fusion_and_control"] += time.perf_counter() - clock
+
+            truth = truth_msg.heights_m
+            cell = truth_msg.impact_cell
+            mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
+            if cell is not None:
+                if last_obs is not None:  # camera only: the last active message, held
+                    mae["camera"] = _nmae(last_obs.heights_m, truth, cell, p_mae, q_mae)
+                if last_fused is not None and last_fused.initialised and last_model is not None:
+                    mae["fusion"] = _nmae(last_fused.heights_m, truth, cell, p_mae, q_mae)
+                    mae["model_only"] = _nmae(last_model.heights_m, truth, cell, p_mae, q_mae)
+            _append(
+                series,
+                t_s=round(t, 6),
+                boot_x_m=boot_x,
+                boot_x_measured_m=boot_x_measured,
+                desired_x_m=command.desired_x_cart_m,
+                commanded_x_m=geometry.boot_x_cart_m(movement.commanded_m),
+                auger_on=int(auger_on),
+                reason=command.reason,
+                row="" if command.row is None else command.row,
+                status=obs.status,
+                mae_camera_m=mae["camera"],
+                mae_model_only_m=mae["model_only"],
+                mae_fusion_m=mae["fusion"],
+                in_cart_bu=model.grain_volume_m3 / BUSHEL_M3,
+                spilled_bu=model.spilled_m3 / BUSHEL_M3,
+            )
+            if recorder is not None:
+                recorder.log_tick(t, world, obs, last_fused, frame)
+            if on_tick is not None:
+                on_tick(t)
+            if k == n_ticks:
+                break
+            if guess is not None:
+                job, kept_auger, lens = guess
+                sensed = job.result()
+                if auger_on == kept_auger and not nudges:
+                    tick = sensed
+                    ahead_kept += 1
+                    continue
+                if capturer is not None:
+                    capturer.restore_lens_state(lens)
+            tick = sense(k + 1, plant, auger_on, advance(plant, auger_on))
+    finally:
+        if workers is not None:
+            workers.shutdown(wait=True)
     wall_s = time.perf_counter() - wall_start
+    model, sync = tick.plant.model, tick.plant.sync
 
     final_cell = impact_cell_of(model.impact_point((boot_x, boot_y, boot_z)), cart)
     column = 0.5 * (IPM_GRID_SHAPE[1] - 1) if final_cell is None else float(final_cell[1])
     metrics = _metrics(s, model, initial_m3, series, auto_stops, column, wall_s, fused)
     metrics["stage_wall_s"] = stage_s
+    metrics["ticks_sensed_ahead"] = ahead_kept
     profiles: dict[str, np.ndarray | None] = {
         "truth": IPMOutput.from_heightmap(model.heightmap, cart, "active", 0.0).heights_m,
         "camera": None if last_obs is None else np.asarray(last_obs.heights_m),
@@ -312,6 +380,35 @@ def run_loop(
         "model_only": None if last_model is None else last_model.heights_m,
     }
     return LoopResult(s.name, source, s.seed, series, metrics, profiles)
+
+
+@dataclass
+class _Plant:
+    """The plant between ticks: the grain fill model and Machine Sync."""
+
+    model: Any
+    sync: MachineSync
+
+    def copy(self) -> _Plant:
+        return _Plant(copy.deepcopy(self.model), copy.deepcopy(self.sync))
+
+
+@dataclass(eq=False)
+class _Tick:
+    """One tick's plant, world and sensor data (``sensors_s``, ``plant_s``: the wall time
+    spent sensing it and advancing the plant to it, s)."""
+
+    k: int
+    t: float
+    plant: _Plant
+    boot: tuple[float, float, float]
+    impact: Any
+    surface: Any
+    world: Any
+    stereo: Any = None
+    lidar_points: np.ndarray | None = None
+    sensors_s: float = 0.0
+    plant_s: float = 0.0
 
 
 def _nmae(pred: np.ndarray, truth: np.ndarray, cell: tuple[int, int], p: int, q: int) -> float:

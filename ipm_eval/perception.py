@@ -9,6 +9,12 @@ else is rendered: with ``ground_truth`` nothing is rendered at all.
 A user's perception plugs in as ``plugin:module:factory``: ``factory(scenario)`` returns
 an object with ``sensors`` and ``observe(frame) -> IPMOutput``. The example in
 ``ipm_eval/example_plugin.py`` is one.
+
+A stereo perception that reads only part of the images may also have
+``stereo_window(rig, T_world_cart, cart) -> (rows, columns) | None``: the slices of the
+pixels it will read of both images of the frame (None = all). The loop then forms only
+those (:meth:`sensors.capture.StereoCapturer.capture`), each pixel exactly as in the
+whole image, so the answer is the same and the frame is cheaper.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ if TYPE_CHECKING:
     from ipm_eval.stereo_ipm import StreamState
     from scenes.scenario import Scenario
     from sensors.capture import StereoCapture
+    from sensors.stereo import StereoCamera
 
 #: What a perception may ask the loop for.
 SENSOR_KINDS = ("stereo", "lidar", "truth")
@@ -106,6 +113,14 @@ class StereoPerception:
         from ipm_eval.stereo_ipm import StereoIPM
 
         self.ipm = StereoIPM() if ipm is None else ipm
+
+    def stereo_window(
+        self, rig: StereoCamera, T_world_cart: np.ndarray, cart: CartSpec
+    ) -> tuple[slice, slice] | None:
+        """The pixels of both images the IPM reads (:meth:`StereoIPM.window`); None = all
+        (also when the cart opening is out of view, where it reads none)."""
+        window = getattr(self.ipm, "window", None)
+        return None if window is None else window(rig, T_world_cart, cart)  # type: ignore[no-any-return]
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
         cap = frame.stereo

@@ -239,6 +239,17 @@ def _grey(image: np.ndarray, name: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
+def _believed_poses(
+    stereo: StereoCamera, T_world_cart: np.ndarray, pose_error: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cart pose the IPM believes (``T_world_cart @ pose_error``) and its left camera
+    in that cart's frame, both (4, 4) float64 m."""
+    T_world_cart = _check_pose(T_world_cart, "T_world_cart")
+    if pose_error is not None:
+        T_world_cart = T_world_cart @ _check_pose(pose_error, "pose_error")
+    return T_world_cart, np.linalg.inv(T_world_cart) @ stereo.left.T_world_cam
+
+
 def _check_pose(T: np.ndarray, name: str) -> np.ndarray:
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -473,6 +484,20 @@ class StereoIPM:
             left_u8, right_u8, stereo, T_world_cart, cart, timestamp_s, pose_error, stream
         ).output
 
+    def window(
+        self,
+        stereo: StereoCamera,
+        T_world_cart: np.ndarray,
+        cart: CartSpec,
+        pose_error: np.ndarray | None = None,
+    ) -> tuple[slice, slice] | None:
+        """(rows, columns) slices of the pixels of both images :meth:`analyse` reads for
+        this rig and cart pose (the arguments are those of :meth:`process`): SGBM's window
+        around the cart opening (:func:`sgbm_window`); None when the opening is out of
+        view (then no pixel is read)."""
+        _, T_cart_left = _believed_poses(stereo, T_world_cart, pose_error)
+        return sgbm_window(self.opening_mask(stereo, T_cart_left, cart), self.config)
+
     def analyse(
         self,
         left_u8: np.ndarray,
@@ -492,10 +517,7 @@ class StereoIPM:
                 f"left_u8 and right_u8 must be {shape[0]} × {shape[1]} px (the stereo rig), "
                 f"got {left_u8.shape[:2]} and {right_u8.shape[:2]}"
             )
-        T_world_cart = _check_pose(T_world_cart, "T_world_cart")
-        if pose_error is not None:
-            T_world_cart = T_world_cart @ _check_pose(pose_error, "pose_error")
-        T_cart_left = np.linalg.inv(T_world_cart) @ stereo.left.T_world_cam
+        T_world_cart, T_cart_left = _believed_poses(stereo, T_world_cart, pose_error)
         empty = IPMOutput(np.full(IPM_GRID_SHAPE, np.nan), None, "not_ready", timestamp_s)
 
         opening = self.opening_mask(stereo, T_cart_left, cart)

@@ -168,3 +168,29 @@ class SceneGeometry:
 
     def names(self) -> list[str]:
         return [p.name for p in self.parts]
+
+
+def image_window(window: tuple[slice, slice], shape: tuple[int, int]) -> tuple[slice, slice]:
+    """``window`` ((rows, columns) slices) checked against an image of ``shape`` (H, W):
+    the same window with explicit, non-empty bounds inside the image (steps of 1);
+    ValueError naming what is wrong otherwise."""
+    try:
+        rows, cols = window
+        bounds = [(s.start, s.stop, s.step) for s in (rows, cols)]
+    except (TypeError, ValueError, AttributeError) as err:
+        raise ValueError(f"window must be (rows, columns) slices, got {window!r}") from err
+    out = []
+    for (start, stop, step), size, name in zip(bounds, shape, ("rows", "columns"), strict=True):
+        start = 0 if start is None else start
+        stop = size if stop is None else stop
+        if (
+            step not in (None, 1)
+            or not all(isinstance(x, int | np.integer) for x in (start, stop))
+            or not 0 <= start < stop <= size
+        ):
+            raise ValueError(
+                f"window {name} must be a slice within 0 .. {size} with start < stop and "
+                f"step 1, got {window!r}"
+            )
+        out.append(slice(int(start), int(stop)))
+    return out[0], out[1]

@@ -446,9 +446,13 @@ class RenderTarget:
             )
         return target
 
-    def read(self, gl: Any, name: str) -> np.ndarray:
+    def read(
+        self, gl: Any, name: str, window: tuple[int, int, int, int] | None = None
+    ) -> np.ndarray:
         """Read attachment ``"rgb"``, ``"depth"`` or ``"labels"`` into its preallocated
-        array (row 0 = window y 0) and return that array."""
+        array (row 0 = window y 0) and return that array. ``window``: (r0, r1, c0, c1),
+        read only rows r0 .. r1 and columns c0 .. c1 into their place in the array (the
+        rest keeps what it held)."""
         from OpenGL.raw.GL.VERSION.GL_1_0 import glReadPixels
 
         index, fmt, kind, array = {
@@ -456,12 +460,14 @@ class RenderTarget:
             "depth": (1, gl.GL_RED, gl.GL_FLOAT, self.depth),
             "labels": (2, gl.GL_RED_INTEGER, gl.GL_UNSIGNED_BYTE, self.labels),
         }[name]
+        r0, r1, c0, c1 = (0, self.height, 0, self.width) if window is None else window
         gl.glBindFramebuffer(gl.GL_READ_FRAMEBUFFER, self.fbo)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
+        gl.glPixelStorei(gl.GL_PACK_ROW_LENGTH, self.width)
         gl.glReadBuffer(gl.GL_COLOR_ATTACHMENT0 + index)
-        glReadPixels(
-            0, 0, self.width, self.height, fmt, kind, array.ctypes.data_as(ctypes.c_void_p)
-        )
+        first = array[r0:r1, c0:c1]  # a view: its data pointer is the window's first pixel
+        glReadPixels(c0, r0, c1 - c0, r1 - r0, fmt, kind, first.ctypes.data_as(ctypes.c_void_p))
+        gl.glPixelStorei(gl.GL_PACK_ROW_LENGTH, 0)
         return array
 
     def delete(self, gl: Any) -> None:

@@ -71,7 +71,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from render import shaders
-from render.geometry import MATERIALS, CameraLike, MeshPart, SceneGeometry
+from render.geometry import MATERIALS, CameraLike, MeshPart, SceneGeometry, image_window
 from render.gl_context import (
     GLContext,
     MeshBufferCache,
@@ -165,6 +165,7 @@ class _View:
     far: float
     clip: np.ndarray
     asked: tuple[str, ...]
+    window: tuple[int, int, int, int] | None = None
 
     @classmethod
     def of(
@@ -175,20 +176,33 @@ class _View:
         T_world_cam: np.ndarray,
         asked: tuple[str, ...],
         scene_box: np.ndarray,
+        window: tuple[int, int, int, int] | None = None,
     ) -> _View:
         cam_pos = T_world_cam[:3, 3].copy()
         R = T_world_cam[:3, :3]
         far = Rasterizer._far(scene_box - cam_pos, R)
         cam_hi, cam_lo = _split_f32(cam_pos)
         clip = clip_from_cam(K, width, height, NEAR_M, far)
-        return cls(K, width, height, cam_pos, cam_hi, cam_lo, R, far, clip, asked)
+        return cls(K, width, height, cam_pos, cam_hi, cam_lo, R, far, clip, asked, window)
 
     def seen(self, drawn: list[tuple[MeshPart, PartBuffers]]) -> list[tuple[MeshPart, PartBuffers]]:
-        """The parts of ``drawn`` whose boxes may reach the view volume (the others have
-        no fragment to draw)."""
+        """The parts of ``drawn`` whose boxes may reach the view volume — of the window's
+        pixels only, with a window (the others have no fragment to draw)."""
         to_cam = np.eye(4)
         to_cam[:3, :3] = self.R_world_cam.T
-        return _clip_filter(self.clip @ to_cam, drawn, self.cam_pos)
+        clip = self.clip
+        if self.window is not None:
+            clip = _window_from_clip(self.window, self.width, self.height) @ clip
+        return _clip_filter(clip @ to_cam, drawn, self.cam_pos)
+
+    def scissor(self, gl: Any) -> None:
+        """Limit drawing and clearing to the window (or lift the limit)."""
+        if self.window is None:
+            gl.glDisable(gl.GL_SCISSOR_TEST)
+            return
+        r0, r1, c0, c1 = self.window
+        gl.glEnable(gl.GL_SCISSOR_TEST)
+        gl.glScissor(c0, r0, c1 - c0, r1 - r0)  # row r is window y r (clip_from_cam)
 
     def nearest_first(
         self, drawn: list[tuple[MeshPart, PartBuffers]]
@@ -226,6 +240,44 @@ def clip_from_cam(K: np.ndarray, width: int, height: int, near: float, far: floa
     P[2] = [0.0, 0.0, (far + near) / (far - near), -2.0 * far * near / (far - near)]
     P[3] = [0.0, 0.0, 1.0, 0.0]
     return P
+
+
+#: (r0, r1, c0, c1): rows r0 .. r1 and columns c0 .. c1 of an image.
+_Window = tuple[int, int, int, int]
+
+
+def copy_window(array: np.ndarray, output: str, window: tuple[slice, slice] | None) -> np.ndarray:
+    """A fresh copy of the ``output`` (``"rgb"``, ``"depth"``, ``"labels"``) image
+    ``array`` in which only the pixels of ``window`` ((rows, columns) slices; None = all)
+    are kept and the others hold what an empty pixel holds (rgb 0, depth NaN, labels
+    SKY)."""
+    if window is None:
+        return array.copy()
+    out = np.full_like(array, _CLEARED[output])
+    out[window] = array[window]
+    return out
+
+
+def _window_from_clip(window: tuple[int, int, int, int], width: int, height: int) -> np.ndarray:
+    """(4, 4) map of clip space onto the clip space of the pixels of ``window`` (rows r0 ..
+    r1, columns c0 .. c1): NDC x from 2·c0/W − 1 .. 2·c1/W − 1 (y likewise with rows, row r
+    at window y r) to −1 .. 1; z and w unchanged."""
+    r0, r1, c0, c1 = window
+    S = np.eye(4)
+    for axis, (lo, hi, size) in enumerate(((c0, c1, width), (r0, r1, height))):
+        a, b = 2.0 * lo / size - 1.0, 2.0 * hi / size - 1.0
+        S[axis, axis] = 2.0 / (b - a)
+        S[axis, 3] = -(b + a) / (b - a)
+    return S
+
+
+def _check_window(window: object, width: int, height: int) -> _Window | None:
+    """(r0, r1, c0, c1) of a (rows, columns) slice pair within a width × height image;
+    None for None."""
+    if window is None:
+        return None
+    rows, cols = image_window(window, (height, width))  # type: ignore[arg-type]
+    return rows.start, rows.stop, cols.start, cols.stop
 
 
 def _camera_arrays(camera: CameraLike) -> tuple[np.ndarray, int, int, np.ndarray]:
@@ -268,6 +320,9 @@ def _split_f32(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     hi = x.astype(np.float32)
     return hi, (x - hi.astype(np.float64)).astype(np.float32)
 
+
+#: What each output holds where nothing was drawn.
+_CLEARED: dict[str, float] = {"rgb": 0.0, "depth": math.nan, "labels": 0}  # labels: SKY
 
 #: Corner indices of a (2, 3) box, (8, 3): which of its two rows each coordinate takes.
 _CORNERS = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
@@ -340,6 +395,7 @@ class Rasterizer:
         scene: SceneGeometry | None = None,
         lights: LightRig | None = None,
         copy: bool = True,
+        window: tuple[slice, slice] | None = None,
     ) -> dict[str, np.ndarray]:
         """Render one frame.
 
@@ -363,6 +419,9 @@ class Rasterizer:
         copy:
             Return fresh arrays (default). With False the arrays are the renderer's
             readback buffers, overwritten by the next render of the same size.
+        window:
+            (rows, columns) slices: draw and read back only these pixels, each with the
+            value it has in the whole image (:meth:`render_views`); None = all.
 
         Returns
         -------
@@ -373,7 +432,7 @@ class Rasterizer:
             Row 0 is the top of the image.
         """
         (frame,) = self.render_views(
-            world, [camera], [outputs], scene=scene, lights=lights, copy=copy
+            world, [camera], [outputs], scene=scene, lights=lights, copy=copy, windows=[window]
         )
         return frame
 
@@ -386,6 +445,7 @@ class Rasterizer:
         scene: SceneGeometry | None = None,
         lights: LightRig | None = None,
         copy: bool = True,
+        windows: Sequence[tuple[slice, slice] | None] | None = None,
     ) -> list[dict[str, np.ndarray]]:
         """Render one frame of the same scene and lights for each of ``cameras`` (a
         stereo pair, a rig), as :meth:`render` does for one camera, with two differences:
@@ -394,8 +454,13 @@ class Rasterizer:
         is read back, so the rasterizer's threads work on one view while the next is
         submitted.
 
-        ``outputs``: one sequence per camera (default: all outputs for each). The other
-        parameters are those of :meth:`render`. Returns one dict per camera, in order.
+        ``outputs``: one sequence per camera (default: all outputs for each).
+        ``windows``: one per camera, None or (rows, columns) slices of its image: only
+        those pixels are drawn and read back, each with the value it has in the whole
+        image (the shadow map is still fitted to the whole views). With ``copy`` the
+        other pixels are cleared (rgb 0, depth NaN, labels SKY); without it they hold
+        what the readback buffer last held. The other parameters are those of
+        :meth:`render`. Returns one dict per camera, in order.
         """
         if outputs is None:
             outputs = [SUPPORTED_OUTPUTS] * len(cameras)
@@ -429,7 +494,16 @@ class Rasterizer:
                 raise ValueError(
                     f"at most {shaders.MAX_SPOT_LIGHTS} spot lights, got {len(rig.spots)}"
                 )
-        views = [(*_camera_arrays(cam), a) for cam, a in zip(cameras, asked_per_view, strict=True)]
+        if windows is None:
+            windows = [None] * len(cameras)
+        if len(windows) != len(cameras):
+            raise ValueError(
+                f"windows: one per camera (or None), got {len(windows)} for {len(cameras)}"
+            )
+        views = []
+        for cam, a, window in zip(cameras, asked_per_view, windows, strict=True):
+            K, width, height, T = _camera_arrays(cam)
+            views.append((K, width, height, T, a, _check_window(window, width, height)))
 
         ctx = self._context()
         with ctx.lock:
@@ -484,7 +558,7 @@ class Rasterizer:
         self,
         ctx: GLContext,
         scene: SceneGeometry,
-        views: list[tuple[np.ndarray, int, int, np.ndarray, tuple[str, ...]]],
+        views: list[tuple[np.ndarray, int, int, np.ndarray, tuple[str, ...], _Window | None]],
         rig: LightRig | None,
         copy: bool,
     ) -> list[dict[str, np.ndarray]]:
@@ -493,8 +567,9 @@ class Rasterizer:
         drawn = [(part, self._meshes[part]) for part in scene.parts]
         drawn = [(part, entry) for part, entry in drawn if entry.n_indices]
         box = self._scene_box([entry for _, entry in drawn])
-        frames = [_View.of(*view, box) for view in views]
+        frames = [_View.of(*view[:5], box, view[5]) for view in views]
 
+        gl.glDisable(gl.GL_SCISSOR_TEST)
         shadow: ShadowFit | None = None
         lit = [view for view in frames if "rgb" in view.asked]
         if rig is not None and rig.has_sun and rig.shadows and drawn and lit:
@@ -512,6 +587,7 @@ class Rasterizer:
             gl.glDepthFunc(gl.GL_LESS)
             gl.glDepthMask(gl.GL_TRUE)
             self._draw_buffers(gl, view.asked)
+            view.scissor(gl)
             gl.glClearBufferfv(gl.GL_DEPTH, 0, np.array([1.0], dtype=np.float32))
             gl.glClearBufferfv(gl.GL_COLOR, 0, np.zeros(4, dtype=np.float32))
             gl.glClearBufferfv(gl.GL_COLOR, 1, np.full(4, np.nan, dtype=np.float32))
@@ -563,12 +639,19 @@ class Rasterizer:
                 shadow_texel_m=shadow.texel_m if shadow is not None else math.nan,
             )
 
+        gl.glDisable(gl.GL_SCISSOR_TEST)
         out = []
         for target, view in zip(targets, frames, strict=True):
             arrays = {}
             for name in view.asked:
-                array = target.read(gl, name)
-                arrays[name] = array.copy() if copy else array
+                array = target.read(gl, name, view.window)
+                if copy:
+                    window = None
+                    if view.window is not None:
+                        r0, r1, c0, c1 = view.window
+                        window = (slice(r0, r1), slice(c0, c1))
+                    array = copy_window(array, name, window)
+                arrays[name] = array
             out.append(arrays)
         gl.glBindVertexArray(0)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from render.geometry import SceneGeometry
+from render.geometry import SceneGeometry, image_window
 from render.lights import LightRig, light_rig
 from render.meshes import build_scene, update_scene
-from render.raster import Rasterizer
+from render.raster import Rasterizer, copy_window
 from scenes.world import CameraSpec, WorldState
 from sensors.camera import PinholeCamera
-from sensors.imaging import form_image
+from sensors.imaging import form_image, radiance_needed
 from sensors.lens_dust import LensDust
 from sensors.rain import Raindrops
 from sensors.stereo import StereoCamera, disparity_from_depth
@@ -50,6 +50,10 @@ class StereoCapture:
     disparity_px:
         (H, W) float32 ground-truth left disparity f·B/Z, px, NaN where there is no hit or
         the right camera cannot see the point (None unless asked for).
+    windows:
+        (left, right): the pixels formed in each view as (rows, columns) slices, None =
+        all; the images are 0 outside them. Truth layers hold the pixels rendered (these
+        and the exposure meter's; NaN depth and SKY labels elsewhere).
     """
 
     rig: StereoCamera
@@ -60,6 +64,7 @@ class StereoCapture:
     depth_right_m: np.ndarray | None = None
     labels_left: np.ndarray | None = None
     disparity_px: np.ndarray | None = None
+    windows: tuple[tuple[slice, slice] | None, tuple[slice, slice] | None] = (None, None)
 
 
 def sun_on_lens(rig: LightRig, T_world_cam: np.ndarray) -> np.ndarray:
@@ -153,21 +158,47 @@ class StereoCapturer:
             self._rain_t_s = t_s
         return self._dust, self._rain
 
+    def lens_state(self) -> object:
+        """What lasts on the lenses between frames (the dust, the raindrops and their
+        time), to hand back to :meth:`restore_lens_state` when a captured frame is
+        discarded: the next capture then draws as if that frame had never been taken."""
+        return (self._dust, self._rain, self._rain_t_s)
+
+    def restore_lens_state(self, state: object) -> None:
+        """Put back a :meth:`lens_state`."""
+        self._dust, self._rain, self._rain_t_s = state  # type: ignore[misc]
+
+    def rig(self, world: WorldState) -> StereoCamera:
+        """The rectified rig at its pose in ``world`` (the one :meth:`capture` uses)."""
+        return StereoCamera.from_spec(self.spec, world)
+
     def capture(
         self,
         world: WorldState,
         rng: np.random.Generator,
         truth: Collection[str] = (),
+        window: tuple[slice, slice] | None = None,
     ) -> StereoCapture:
         """Render and form both views of ``world``; ``truth`` names any of
         :data:`TRUTH_LAYERS` to add. Only what is asked for is rendered: without truth each
-        view is one colour pass."""
+        view is one colour pass.
+
+        ``window``: (rows, columns) slices of the pixels the caller reads in both views
+        (a perception that looks at part of the image); None = all. Each view then forms
+        only those pixels and renders only what they depend on
+        (:func:`sensors.imaging.radiance_needed`: the window and the auto-exposure
+        meter's region, or the whole image), and every pixel formed has the value it has
+        in a capture of the whole image with the same ``rng`` state
+        (``StereoCapture.windows`` says which were formed). Truth layers cover the pixels
+        rendered."""
         unknown = set(truth) - set(TRUTH_LAYERS)
         if unknown:
             raise ValueError(
                 f"truth: unknown layer(s) {sorted(unknown)}; allowed: {', '.join(TRUTH_LAYERS)}"
             )
-        rig = StereoCamera.from_spec(self.spec, world)
+        if window is not None:
+            window = image_window(window, self.shape)
+        rig = self.rig(world)
         cameras = (rig.left, rig.right)
         if self._scene is None:
             self._scene = build_scene(world, list(cameras), base_dir=self._base_dir)
@@ -186,32 +217,46 @@ class StereoCapturer:
             if i == 0 and "labels" in truth:
                 view_outputs.append("labels")
             outputs.append(view_outputs)
-        # Both views in one call: one shadow map for the pair, the right view drawn while
-        # the left is rasterised.
-        renders = self._raster.render_views(
-            world, cameras, outputs, scene=self._scene, lights=lights
-        )
-        for i, (cam, rendered) in enumerate(zip(cameras, renders, strict=True)):
+        rois = []
+        for cam in cameras:
             roi = None
             if self.spec.imaging.exposure.roi == "cart":
                 roi = cart_roi_mask(world, cam)
                 if roi is None or not roi.any():
                     roi = np.ones(self.shape, dtype=bool)
+            rois.append(roi)
+        raining = rain is not None
+        drawn = [radiance_needed(self.spec.imaging, self.shape, window, r, raining) for r in rois]
+        # Both views in one call: one shadow map for the pair, the right view drawn while
+        # the left is rasterised. The readback buffers are read at once (copy=False).
+        renders = self._raster.render_views(
+            world,
+            cameras,
+            outputs,
+            scene=self._scene,
+            lights=lights,
+            copy=False,
+            windows=drawn,
+        )
+        windows = []
+        for i, (cam, rendered) in enumerate(zip(cameras, renders, strict=True)):
             formed = form_image(
                 rendered["rgb"],
                 self.spec.imaging,
                 rng,
-                roi_mask=roi,
+                roi_mask=rois[i],
                 sun_radiance_in_view=sun_on_lens(lights, cam.T_world_cam),
                 dust=None if dust is None else dust[i],
                 rain=None if rain is None else rain[i],
+                window=window,
             )
+            windows.append(formed.window)
             images.append(formed.image)
             exposures.append(formed.exposure_s)
             if want_depth:
-                depths.append(rendered["depth"].astype(np.float32))
+                depths.append(copy_window(rendered["depth"], "depth", drawn[i]))
             if "labels" in rendered:
-                labels = rendered["labels"]
+                labels = copy_window(rendered["labels"], "labels", drawn[i])
         disparity = None
         if "disparity" in truth:
             d, occluded = disparity_from_depth(depths[0], depths[1], rig)
@@ -225,6 +270,7 @@ class StereoCapturer:
             depth_right_m=depths[1] if want_depth else None,
             labels_left=labels,
             disparity_px=disparity,
+            windows=(windows[0], windows[1]),
         )
 
 

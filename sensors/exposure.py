@@ -69,11 +69,7 @@ def metered_luminance(radiance: np.ndarray, roi_mask: np.ndarray | None = None) 
             )
         if not mask.any():
             mask = None
-    sums = _row_sums(
-        np.ascontiguousarray(arr),
-        _NO_MASK if mask is None else np.ascontiguousarray(mask),
-        mask is not None,
-    ).sum(axis=0)
+    sums = _row_sums(arr, _NO_MASK if mask is None else mask, mask is not None).sum(axis=0)
     if sums[4]:  # NaN or negative values, counted in the same pass
         check_radiance(arr)  # raises, naming which
     return sum(weight * float(sums[c] / sums[3]) for c, weight in enumerate(LUMA_WEIGHTS))

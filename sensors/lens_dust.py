@@ -238,25 +238,35 @@ class LensDust:
         return self._attenuation
 
     def apply(
-        self, radiance: np.ndarray, sun_radiance_in_view: float | np.ndarray = 0.0
+        self,
+        radiance: np.ndarray,
+        sun_radiance_in_view: float | np.ndarray = 0.0,
+        window: tuple[slice, slice] | None = None,
     ) -> np.ndarray:
         """The image through the dusty lens: I₀ · (1 − A) + scatter · A · E_sun.
 
-        ``radiance``: (H, W, 3) float linear radiance, renderer units. ``sun_radiance_in_view``:
-        the direct sunlight falling on the lens, renderer units (1.0 for a sun of 1.0 shining
-        on the lens; 0 when the lens is shaded or the sun is behind the camera), scalar or
-        (3,) RGB. Returns (H, W, 3) float32; without sun it only darkens.
+        ``radiance``: (H, W, 3) float linear radiance, renderer units — or, with
+        ``window`` ((rows, columns) slices of the image), the pixels of that window only.
+        ``sun_radiance_in_view``: the direct sunlight falling on the lens, renderer units
+        (1.0 for a sun of 1.0 shining on the lens; 0 when the lens is shaded or the sun is
+        behind the camera), scalar or (3,) RGB. Returns float32 of ``radiance``'s shape;
+        without sun it only darkens. Each pixel depends on itself alone, so a window gets
+        the values of the whole image's pixels.
         """
         arr = check_radiance(radiance)
-        if arr.shape != (*self.shape, 3):
-            raise ValueError(f"radiance must have shape {(*self.shape, 3)}, got {arr.shape}")
+        attenuation = self.attenuation() if window is None else self.attenuation()[window]
+        if arr.shape != (*attenuation.shape, 3):
+            where = "" if window is None else f" (window {window!r} of the lens's image)"
+            raise ValueError(
+                f"radiance must have shape {(*attenuation.shape, 3)}{where}, got {arr.shape}"
+            )
         sun = np.asarray(sun_radiance_in_view, dtype=np.float32)
         if sun.shape not in ((), (3,)) or not np.all(np.isfinite(sun) & (sun >= 0.0)):
             raise ValueError(
                 "sun_radiance_in_view must be a finite scalar or (3,) RGB >= 0, "
                 f"got {sun_radiance_in_view!r}"
             )
-        att = self.attenuation()[..., None]
+        att = attenuation[..., None]
         with np.errstate(invalid="ignore"):
             out = arr * (1.0 - att)
         if not math.isfinite(float(arr.max(initial=0.0))):

@@ -160,10 +160,15 @@ def form_raw_image(
     key: np.uint64,
     key2: np.uint64,
     key3: np.uint64,
+    row0: int = 0,
+    col0: int = 0,
+    image_width: int = -1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The delivered image and the noiseless signal of one exposure.
 
-    radiance: (H, W, 3) float32 linear radiance, >= 0 (+inf allowed); the charge scalars
+    radiance: (h, w, 3) float32 linear radiance, >= 0 (+inf allowed): the pixels of rows
+    row0 .. row0 + h and columns col0 .. col0 + w of an image ``image_width`` pixels wide
+    (-1: ``w``, the whole image), whose noise each pixel draws; the charge scalars
     are np.float32 (the arithmetic of :mod:`sensors.noise`). scale: e⁻ per unit
     radiance (η · photons_per_radiance_s · t); dark_e: dark charge (dark_current · t);
     ceiling_e: cap of the expected charge; full_well_e; read_sd: σ_read, e⁻; gain: DN/e⁻;
@@ -176,33 +181,47 @@ def form_raw_image(
     well, e⁻).
     """
     h, w, c = radiance.shape
-    flat = radiance.reshape(h * w * c)
-    n = flat.size
-    image = np.empty(n, dtype=np.uint8)
-    signal = np.empty(n, dtype=np.float32)
+    stride = c * (w if image_width < 0 else image_width)
+    image = np.empty((h, w * c), dtype=np.uint8)
+    signal = np.empty((h, w * c), dtype=np.float32)
     zero = np.float32(0.0)
-    for i in numba.prange(n):
-        z = _normal(key, key3, i) if mode != MODE_NONE else 0.0
-        # float32 as in sensors.noise, so that without noise the bytes are the same
-        lam = min(flat[i] * scale + dark_e, ceiling_e)
-        signal[i] = min(lam, full_well_e)
-        e = np.float32(_charge(float(lam), z, i, key2, read_sd, mode, poisson_below))
-        e = min(max(e, zero), full_well_e)
-        dn = min(max(np.rint(e * gain), zero), full_scale)
-        image[i] = lut[int(dn)]
+    for v in numba.prange(h):
+        first = (row0 + v) * stride + col0 * c  # the row's first index in the whole image
+        for u in range(w):
+            for k in range(c):
+                j = u * c + k
+                i = first + j
+                z = _normal(key, key3, i) if mode != MODE_NONE else 0.0
+                # float32 as in sensors.noise, so that without noise the bytes are the same
+                lam = min(radiance[v, u, k] * scale + dark_e, ceiling_e)
+                signal[v, j] = min(lam, full_well_e)
+                e = np.float32(_charge(float(lam), z, i, key2, read_sd, mode, poisson_below))
+                e = min(max(e, zero), full_well_e)
+                dn = min(max(np.rint(e * gain), zero), full_scale)
+                image[v, j] = lut[int(dn)]
     return image.reshape(h, w, c), signal.reshape(h, w, c)
 
 
 def expose(
-    radiance: np.ndarray, exposure_s: float, spec: NoiseSpec, tone: str, rng: np.random.Generator
+    radiance: np.ndarray,
+    exposure_s: float,
+    spec: NoiseSpec,
+    tone: str,
+    rng: np.random.Generator,
+    *,
+    origin_px: tuple[int, int] = (0, 0),
+    image_width_px: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`form_raw_image` of one exposure: ((H, W, 3) uint8 image, (H, W, 3) float32
+    """:func:`form_raw_image` of one exposure: ((h, w, 3) uint8 image, (h, w, 3) float32
     noiseless charge clipped to the well, e⁻).
 
-    radiance: (H, W, 3) linear radiance, checked by the caller (>= 0, no NaN). spec: the
-    sensor; ``shot_noise`` must be ``"fast"`` or ``"hybrid"`` unless ``spec.enabled`` is
-    False (then nothing is drawn from ``rng``). tone: ``"srgb"`` or ``"linear"``. Three
-    64-bit keys are drawn from ``rng``.
+    radiance: (h, w, 3) linear radiance, checked by the caller (>= 0, no NaN), any
+    strides. spec: the sensor; ``shot_noise`` must be ``"fast"`` or ``"hybrid"`` unless
+    ``spec.enabled`` is False (then nothing is drawn from ``rng``). tone: ``"srgb"`` or
+    ``"linear"``. Three 64-bit keys are drawn from ``rng``. origin_px, image_width_px:
+    where ``radiance`` lies in the camera's image — (row, column) of its first pixel and
+    the image's width (None: ``radiance`` is the whole image); each pixel gets the noise
+    it gets when the whole image is formed with the same ``rng`` state.
     """
     if spec.enabled and spec.shot_noise not in ("fast", "hybrid"):
         raise ValueError(
@@ -214,9 +233,16 @@ def expose(
     if spec.enabled:
         mode = MODE_HYBRID if spec.shot_noise == "hybrid" else MODE_GAUSSIAN
         keys = rng.integers(0, np.iinfo(np.uint64).max, size=3, dtype=np.uint64, endpoint=True)
+    row0, col0 = (int(x) for x in origin_px)
+    width = radiance.shape[1] if image_width_px is None else int(image_width_px)
+    if row0 < 0 or col0 < 0 or col0 + radiance.shape[1] > width:
+        raise ValueError(
+            f"origin_px {origin_px!r} with {radiance.shape[1]} columns must lie within an "
+            f"image {width} px wide"
+        )
     f32 = np.float32
     return form_raw_image(
-        np.ascontiguousarray(radiance, dtype=np.float32),
+        np.asarray(radiance, dtype=np.float32),
         f32(spec.quantum_efficiency * spec.photons_per_radiance_s * t),
         f32(spec.dark_current_e_s * t),
         f32(charge_ceiling_e(spec)),
@@ -230,4 +256,7 @@ def expose(
         keys[0],
         keys[1],
         keys[2],
+        row0,
+        col0,
+        width,
     )

@@ -82,6 +82,76 @@ def test_runs_are_deterministic(tmp_path: Path) -> None:
         assert a.series[key] == b.series[key], key
 
 
+def test_stereo_windows_give_the_full_frames_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """stereo+fusion forming only the IPM's window of each image and forming every pixel
+    run the same loop: every series value and the final profiles are equal."""
+    from sensors.capture import StereoCapturer
+
+    path = tmp_path / "window.yaml"
+    path.write_text(
+        "extends: scenario_a\nduration_s: 1.2\nunload: {waypoints: [[0.0, 0.0]]}\n",
+        encoding="utf-8",
+    )
+    s = load_scenario(path)
+    formed: list[object] = []
+    capture = StereoCapturer.capture
+
+    def recording(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        out = capture(self, *args, **kwargs)
+        formed.append(out.windows[0])
+        return out
+
+    monkeypatch.setattr(StereoCapturer, "capture", recording)
+    windowed = run_loop(s, "stereo+fusion")
+    assert len(formed) >= 7  # 7 ticks, and guesses of the next one that were dropped
+    assert all(w is not None for w in formed)
+    formed.clear()
+    full = run_loop(s, "stereo+fusion", full_frames=True)
+    assert len(formed) >= 7
+    assert all(w is None for w in formed)
+    assert set(windowed.series["status"]) == {"active"}
+    for key, values in windowed.series.items():
+        kind = object if key in ("reason", "status", "row") else float
+        np.testing.assert_array_equal(
+            np.asarray(values, dtype=kind), np.asarray(full.series[key], dtype=kind), err_msg=key
+        )
+    for name, profile in windowed.profiles.items():
+        np.testing.assert_array_equal(profile, full.profiles[name], err_msg=name)
+
+
+def test_sensing_ahead_gives_the_run_sensed_after_control() -> None:
+    """Scenario A at 320 x 180 with raindrops (lens state carried between frames) for 4 s:
+    the auger goes on at the start and the controller nudges, so some guesses of the next
+    tick are dropped and some kept; sensed ahead or not, every series value, the metrics
+    of the run and the final profiles are equal."""
+    s = load_scenario("scenario_a")
+    cameras = []
+    for cam in s.cameras:
+        imaging = dataclasses.replace(
+            cam.imaging, rain=dataclasses.replace(cam.imaging.rain, count=4)
+        )
+        cameras.append(dataclasses.replace(cam, width_px=320, height_px=180, imaging=imaging))
+    s = dataclasses.replace(s, duration_s=4.0, cameras=tuple(cameras))
+    ahead = run_loop(s, "stereo")
+    after = run_loop(s, "stereo", sense_ahead=False)
+    n_ticks = len(ahead.series["t_s"]) - 1
+    assert 0 < ahead.metrics["ticks_sensed_ahead"] < n_ticks
+    assert after.metrics["ticks_sensed_ahead"] == 0
+    assert ahead.series["auger_on"][0] == 1  # on from off at the start: that guess is dropped
+    for key, values in ahead.series.items():
+        kind = object if key in ("reason", "status", "row") else float
+        np.testing.assert_array_equal(
+            np.asarray(values, dtype=kind), np.asarray(after.series[key], dtype=kind), err_msg=key
+        )
+    for name, profile in ahead.profiles.items():
+        if profile is not None:
+            np.testing.assert_array_equal(profile, after.profiles[name], err_msg=name)
+    for key in ("bushels_loaded", "spilled_bu", "auto_stops", "fill", "mae_m"):
+        assert ahead.metrics[key] == after.metrics[key], key
+
+
 def test_metrics_json_has_the_issue_keys(tmp_path: Path) -> None:
     s = dataclasses.replace(_scenario("F2B", tmp_path), duration_s=10.0)
     result = run_loop(s)

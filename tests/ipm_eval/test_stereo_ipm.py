@@ -282,6 +282,33 @@ def test_cart_out_of_view_is_not_ready(half_full) -> None:
     assert not out.mask.any()
 
 
+def test_the_ipm_reads_only_its_window(unloading) -> None:
+    """With every pixel outside ``StereoIPM.window`` replaced by noise the message is the
+    same bytes (the stream-lit unloading frame, and with a pose error, which moves the
+    window); out of view the window is None."""
+    world, rig, left, right = unloading
+    ipm = StereoIPM()
+    err = np.eye(4)
+    err[:3, 3] = (0.3, -0.2, 0.1)
+    rng = np.random.default_rng(3)
+    for pose_error in (None, err):
+        args = (rig, world.T_world_cart, world.cart, 1.5, pose_error)
+        window = ipm.window(rig, world.T_world_cart, world.cart, pose_error)
+        assert window is not None
+        noisy = []
+        for image in (left, right):
+            other = rng.integers(0, 256, image.shape, dtype=np.uint8)
+            other[window] = image[window]
+            noisy.append(other)
+        a, b = ipm.analyse(left, right, *args), ipm.analyse(*noisy, *args)
+        assert a.output.status == "active"
+        np.testing.assert_array_equal(a.output.heights_m, b.output.heights_m)
+        assert (a.valid_share, a.n_points) == (b.valid_share, b.n_points)
+    T = world.T_world_cart.copy()
+    T[0, 3] += 100.0
+    assert ipm.window(rig, T, world.cart) is None
+
+
 def test_pose_error_shifts_the_heights(half_full) -> None:
     """A 20 cm vertical error in the believed cart pose reads the surface 20 cm low."""
     world, rig, left, right = half_full

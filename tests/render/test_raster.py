@@ -166,6 +166,45 @@ def test_colour_alone_in_one_pass_equals_the_pre_pass_colour(raster, t_s):
         assert differs.mean() <= 5e-4, int(differs.sum())
 
 
+def test_a_window_renders_the_whole_images_pixels_bit_for_bit(raster):
+    """Scenario A's IPM pair (shadows, textures, the stream) in windows at odd offsets,
+    one pixel, the whole image: inside, every output equals the whole render's bytes (the
+    shadow map is fitted to the whole views either way); outside, rgb 0, depth NaN,
+    labels SKY; the other view, without a window, is its whole render."""
+    from render.meshes import build_scene
+    from sensors.stereo import StereoCamera
+
+    s = load_scenario("scenario_a")
+    world = s.world_at(30.0)
+    ipm = dataclasses.replace(s.camera(s.perception.camera), width_px=320, height_px=180)
+    rig = StereoCamera.from_spec(ipm, world)
+    cameras = [rig.left, rig.right]
+    scene = build_scene(world, cameras)
+    for outputs in (("rgb",), ("rgb", "depth", "labels"), ("depth", "labels")):
+        whole = raster.render_views(world, cameras, [outputs] * 2, scene=scene)
+        for window in (
+            (slice(37, 141), slice(61, 299)),
+            (slice(90, 91), slice(5, 6)),
+            (slice(None), slice(None)),
+        ):
+            part = raster.render_views(
+                world, cameras, [outputs] * 2, scene=scene, windows=[window, None]
+            )
+            for name in outputs:
+                np.testing.assert_array_equal(part[0][name][window], whole[0][name][window])
+                np.testing.assert_array_equal(part[1][name], whole[1][name])
+                outside = np.ones(part[0][name].shape[:2], dtype=bool)
+                outside[window] = False
+                empty = {"rgb": 0.0, "depth": np.nan, "labels": Label.SKY}[name]
+                np.testing.assert_array_equal(
+                    part[0][name][outside], np.full_like(part[0][name][outside], empty)
+                )
+    with pytest.raises(ValueError, match="window must be"):
+        raster.render_views(world, cameras, scene=scene, windows=[(slice(0, 500), None), None])
+    with pytest.raises(ValueError, match="windows: one per camera"):
+        raster.render_views(world, cameras, scene=scene, windows=[None])
+
+
 def test_parts_outside_the_view_are_dropped_and_the_rest_kept():
     """The view-volume test of whole parts: boxes behind the camera or beside the frustum
     go, boxes in view, around the camera or reaching from behind it into view stay."""

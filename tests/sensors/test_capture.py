@@ -12,6 +12,7 @@ import scenes
 from render.lights import light_rig
 from sensors.camera import PinholeCamera
 from sensors.capture import StereoCapturer, cart_roi_mask, frame_rng, sized, sun_on_lens
+from sensors.imaging import radiance_needed
 
 
 def _pose_looking(direction: np.ndarray, position: np.ndarray) -> np.ndarray:
@@ -89,3 +90,50 @@ def test_capture_is_deterministic_and_renders_only_what_is_asked() -> None:
         StereoCapturer(spec).capture(world, frame_rng(0, 0), truth=("normals",))
     with pytest.raises(ValueError, match="baseline"):
         StereoCapturer(s.camera("chase"))
+
+
+@pytest.mark.parametrize("roi", ["full", "cart"])
+def test_a_window_capture_forms_the_whole_captures_pixels(roi: str) -> None:
+    """Scenario A's IPM pair at 320 × 180 with the IPM's window: both images equal the
+    whole capture's inside it, at the same exposures, and are 0 outside; with the cart
+    meter only the window and the meter's region are rendered (the truth layers say so),
+    with the full-frame meter everything is."""
+    from ipm_eval.stereo_ipm import StereoIPM
+
+    s = scenes.load_scenario("scenario_a")
+    spec = sized(s.camera(s.perception.camera), 320, 180)
+    exposure = dataclasses.replace(spec.imaging.exposure, roi=roi)
+    spec = dataclasses.replace(spec, imaging=dataclasses.replace(spec.imaging, exposure=exposure))
+    world = s.world_at(30.0)
+    capturer = StereoCapturer(spec)
+    window = StereoIPM().window(capturer.rig(world), world.T_world_cart, s.cart)
+    assert window is not None
+    truth = ("depth", "labels", "disparity")
+    whole = capturer.capture(world, frame_rng(0, 4), truth)
+    part = capturer.capture(world, frame_rng(0, 4), truth, window=window)
+    assert whole.windows == (None, None)
+    assert part.windows == (window, window)
+    assert part.exposure_s == whole.exposure_s
+    outside = np.ones(capturer.shape, bool)
+    outside[window] = False
+    for name in ("left", "right"):
+        np.testing.assert_array_equal(getattr(part, name)[window], getattr(whole, name)[window])
+        assert not getattr(part, name)[outside].any()
+    assert part.depth_left_m is not None
+    assert whole.depth_left_m is not None
+    np.testing.assert_array_equal(part.depth_left_m[window], whole.depth_left_m[window])
+    rendered = np.isfinite(part.depth_left_m) | (part.labels_left != 0)
+    if roi == "full":
+        assert rendered.all() == np.isfinite(whole.depth_left_m).all()
+        np.testing.assert_array_equal(part.depth_left_m, whole.depth_left_m)
+    else:
+        roi_mask = cart_roi_mask(world, capturer.rig(world).left)
+        drawn = radiance_needed(spec.imaging, capturer.shape, window, roi_mask, raining=False)
+        assert drawn is not None
+        beyond = np.ones(capturer.shape, bool)
+        beyond[drawn] = False
+        assert beyond.mean() > 0.1
+        assert not rendered[beyond].any(), "rendered beyond the window and the meter's box"
+        np.testing.assert_array_equal(part.depth_left_m[drawn], whole.depth_left_m[drawn])
+    with pytest.raises(ValueError, match="window"):
+        capturer.capture(world, frame_rng(0, 4), window=(slice(0, 200), slice(0, 10)))

@@ -9,7 +9,7 @@ import pytest
 
 from scenes.imaging import ExposureSpec, ImagingSpec, LensDustSpec, NoiseSpec, RainSpec
 from sensors.exposure import srgb_oetf
-from sensors.imaging import ImageResult, form_image
+from sensors.imaging import ImageResult, form_image, radiance_needed
 from sensors.lens_dust import LensDust
 from sensors.noise import gain_dn_per_e
 from sensors.rain import Raindrops
@@ -193,6 +193,60 @@ def test_auto_exposure_meters_through_the_dust() -> None:
     clean = form_image(radiance, NOISELESS, np.random.default_rng(0))
     dusty = form_image(radiance, NOISELESS, np.random.default_rng(0), dust=dust)
     assert dusty.exposure_s == pytest.approx(2 * clean.exposure_s, rel=1e-3)
+
+
+@pytest.mark.parametrize("roi", ["cart", "full"])
+@pytest.mark.parametrize("shot_noise", ["hybrid", "fast"])
+def test_a_window_is_formed_as_in_the_whole_image(roi: str, shot_noise: str) -> None:
+    """Noise, dust (with sunlight) and either meter: every pixel of the window is the
+    whole image's, at the same exposure; the rest is 0. The cart meter's pixels outside
+    the window are read (they set the exposure), the others are not (NaN there is not
+    seen); the full-frame meter reads every pixel."""
+    radiance, cart = scene(3)
+    spec = with_(ImagingSpec(), exposure={"roi": roi}, noise={"shot_noise": shot_noise})
+    dust = LensDust.sample(
+        LensDustSpec(count=40, size_mm=0.4, aperture_mm=0.3, scatter=0.3),
+        (H, W),
+        np.random.default_rng(4),
+    )
+    kwargs = {"roi_mask": cart, "sun_radiance_in_view": 0.5, "dust": dust}
+    whole = form_image(radiance, spec, np.random.default_rng(5), **kwargs)
+    window = (slice(20, 50), slice(31, 90))  # the cart's rows 35-65 stick out below it
+    part = form_image(radiance, spec, np.random.default_rng(5), window=window, **kwargs)
+    assert part.window == window
+    assert part.exposure_s == whole.exposure_s
+    np.testing.assert_array_equal(part.image[window], whole.image[window])
+    np.testing.assert_array_equal(part.signal_e[window], whole.signal_e[window])
+    outside = np.ones((H, W), bool)
+    outside[window] = False
+    assert not part.image[outside].any()
+    needed = radiance_needed(spec, (H, W), window, cart, raining=False)
+    if roi == "cart":
+        assert needed == (slice(20, 65), slice(15, 90))  # the window and the cart's box
+        unread = radiance.copy()
+        unread[:19, :] = np.nan
+        again = form_image(unread, spec, np.random.default_rng(5), window=window, **kwargs)
+        np.testing.assert_array_equal(again.image, part.image)
+    else:
+        assert needed is None
+
+
+def test_what_a_window_needs_of_the_radiance() -> None:
+    window = (slice(10, 20), slice(30, 40))
+    fixed = with_(ImagingSpec(), exposure={"mode": "fixed"}, noise={"shot_noise": "hybrid"})
+    on_cart = with_(ImagingSpec(), exposure={"roi": "cart"}, noise={"shot_noise": "hybrid"})
+    assert radiance_needed(fixed, (H, W), window, None, raining=False) == window
+    assert radiance_needed(fixed, (H, W), window, None, raining=True) is None
+    assert radiance_needed(fixed, (H, W), None, None, raining=False) is None
+    assert radiance_needed(on_cart, (H, W), window, np.zeros((H, W), bool), False) is None
+    exact = with_(fixed, noise={"shot_noise": "poisson"})
+    assert radiance_needed(exact, (H, W), window, None, raining=False) is None
+    radiance, _ = scene()
+    formed = form_image(radiance, exact, np.random.default_rng(0), window=window)
+    assert formed.window is None  # exact Poisson draws in image order: the whole image
+    for bad in ((slice(10, 5), slice(0, 4)), (slice(0, H + 1), slice(0, 4)), "rows"):
+        with pytest.raises(ValueError, match="window"):
+            form_image(radiance, fixed, np.random.default_rng(0), window=bad)  # type: ignore[arg-type]
 
 
 def test_bad_inputs_name_the_argument() -> None:

@@ -125,6 +125,30 @@ def test_same_key_same_bytes_whatever_the_thread_count() -> None:
     assert not np.array_equal(one, other)
 
 
+@pytest.mark.parametrize("shot_noise", ["fast", "hybrid"])
+def test_a_window_gets_the_whole_images_noise(shot_noise: str) -> None:
+    """Pixels formed as a window (a strided view of the radiance, with its origin) are
+    the whole image's bytes at the same key: the noise is a function of the element."""
+    spec = dataclasses.replace(UNIT, shot_noise=shot_noise)
+    radiance = np.random.default_rng(10).exponential(20.0, (90, 160, 3)).astype(np.float32)
+    whole, whole_signal = expose(radiance, EXPOSURE_S, spec, "srgb", np.random.default_rng(11))
+    for rows, cols in ((slice(7, 61), slice(33, 131)), (slice(0, 90), slice(159, 160))):
+        part, signal = expose(
+            radiance[rows, cols],
+            EXPOSURE_S,
+            spec,
+            "srgb",
+            np.random.default_rng(11),
+            origin_px=(rows.start, cols.start),
+            image_width_px=160,
+        )
+        np.testing.assert_array_equal(part, whole[rows, cols])
+        np.testing.assert_array_equal(signal, whole_signal[rows, cols])
+    with pytest.raises(ValueError, match="within an image 160 px wide"):
+        expose(radiance[:, 100:], EXPOSURE_S, spec, "srgb", np.random.default_rng(11),
+               origin_px=(0, 101), image_width_px=160)  # fmt: skip
+
+
 def test_odd_sizes_and_full_well_clipping() -> None:
     spec = dataclasses.replace(UNIT, shot_noise="fast")
     radiance = np.zeros((3, 5, 3), np.float32)  # 45 values: the last pair is half used
