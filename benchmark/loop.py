@@ -9,6 +9,11 @@ times; the best run is the figure and every run is reported. Peer: the seed's fu
 alone ran at about 15× real time in MATLAB (Table 6.2); the ground-truth loop runs
 fusion's predictor, the controller and the plant. Targets: ``rtf_stereo_fusion_720p``
 >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
+
+Peers, each the same run (the same result, :func:`ipm_eval.loop.run_loop`) over the
+first :data:`PEER_DURATION_S` s, in the same process: the default, every pixel formed
+(``full_frames``), every tick sensed after the last one's control (``sense_ahead``
+off), and both — what the IPM's window and sensing ahead each buy.
 """
 
 from __future__ import annotations
@@ -28,6 +33,15 @@ QUICK_STEREO_DURATION_S = 4.0
 #: a fifth from one minute to the next), every run is reported.
 GROUND_TRUTH_REPEATS = 3
 STEREO_REPEATS = 2
+#: Simulated seconds of each peer run (quick: the quick stereo run's).
+PEER_DURATION_S = 30.0
+#: The peers: name → (full_frames, sense_ahead) of run_loop.
+PEERS: dict[str, tuple[bool, bool]] = {
+    "default": (False, True),
+    "full_frames": (True, True),
+    "sensed_after_control": (False, False),
+    "full_frames_sensed_after_control": (True, False),
+}
 TARGET_RTF_STEREO = 1.0
 TARGET_RTF_GROUND_TRUTH = 200.0
 
@@ -50,6 +64,15 @@ def run(quick: bool) -> dict[str, Any]:
     stereo = max(runs, key=lambda m: m["realtime_factor"])
     ticks = round(duration * s.perception.rate_hz) + 1
     per_tick_ms = {k: 1000.0 * v / ticks for k, v in stereo["stage_wall_s"].items()}
+    peer_s = dataclasses.replace(
+        s, duration_s=QUICK_STEREO_DURATION_S if quick else PEER_DURATION_S
+    )
+    peers = {
+        name: run_loop(peer_s, "stereo+fusion", full_frames=full, sense_ahead=ahead).metrics[
+            "realtime_factor"
+        ]
+        for name, (full, ahead) in PEERS.items()
+    }
     return {
         "scenario": SCENARIO,
         "rtf_stereo_fusion_720p": stereo["realtime_factor"],
@@ -59,6 +82,10 @@ def run(quick: bool) -> dict[str, Any]:
         "stereo_duration_s": duration,
         "stereo_wall_s": stereo["wall_s"],
         "stereo_ms_per_tick": per_tick_ms,
+        "stereo_ticks_sensed_ahead": stereo["ticks_sensed_ahead"],
+        "stereo_ticks": ticks,
+        "peer_duration_s": peer_s.duration_s,
+        "rtf_peers": peers,
         "ground_truth_wall_s": best_gt["wall_s"],
         "target_rtf_stereo_fusion_720p": TARGET_RTF_STEREO,
         "target_rtf_ground_truth": TARGET_RTF_GROUND_TRUTH,
@@ -89,15 +116,28 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         ["ground_truth", f"{figures['rtf_ground_truth']:.0f}", f"{TARGET_RTF_GROUND_TRUTH:g}"],
     ]
     table = reporter.table(["perception", "real-time factor", "target"], rows)
+    peers = figures["rtf_peers"]
+    peer_rows = [
+        [name.replace("_", " "), f"{rtf:.2f}", f"{peers['default'] / rtf:.2f}"]
+        for name, rtf in peers.items()
+    ]
+    peer_header = f"stereo+fusion over the first {figures['peer_duration_s']:g} s"
+    peer_table = reporter.table([peer_header, "real-time factor", "default's speed-up"], peer_rows)
+    reporter.line(
+        "peers over the first {:g} s: ".format(figures["peer_duration_s"])
+        + ", ".join(f"{name} {rtf:.2f}" for name, rtf in peers.items())
+    )
     note = (
         "Per stereo+fusion tick (ms): "
         + ", ".join(f"{k} {v:.0f}" for k, v in ms.items())
         + f" (the best run). Stereo: {figures['stereo_duration_s']:g} s simulated, "
         f"runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])}; ground truth: "
         f"the full {SCENARIO}, runs at {_factors(figures['rtf_ground_truth_runs'])}. "
-        "The figure is the best run: the machine is shared."
+        f"{figures['stereo_ticks_sensed_ahead']} of {figures['stereo_ticks'] - 1} ticks were "
+        "sensed while the tick before was perceived and controlled (the others again after "
+        "the control changed). The figure is the best run: the machine is shared."
     )
-    reporter.write_results(args, "loop", table, note)
+    reporter.write_results(args, "loop", table, note, peer_table)
     reporter.figures(figures)
     return 0
 

@@ -11,8 +11,12 @@ x = −L/2) belongs to the row holding its centre. Each row's fullness metric is
   over the row's seen cells; j is the 0-based column (j = 0 the column along the near rim,
   so ĥ_0 = 0 and h_edge is the height predicted for that column), d = W / 18.
 
-A row is full when its metric is strictly above the target (Eq. 4.1); the first and last
-rows are always full (spillage). Strategies (seed 4.1.1, 5.2.3):
+A row is full when its metric is strictly above the target (Eq. 4.1), and once full it
+stays full until its metric falls ``full_hysteresis_m`` below the target: without it an
+estimate that settles at the target (a row the boot has left is not seen being filled any
+more) flips the row full / not full from one update to the next and sends the boot back
+and forth, the auger off while it travels. The first and last rows are always full
+(spillage). Strategies (seed 4.1.1, 5.2.3):
 
 * ``"F2B"``: first not-full row from the front (+x); ``"B2F"``: from the back.
 * ``"F2B2F"``: F2B with the lower ``first_pass_target_m``, then B2F with the target.
@@ -52,6 +56,10 @@ METRICS: tuple[str, ...] = ("mean", "edge")
 #: first pass for a −0.3 m target).
 FIRST_PASS_DROP_M = 0.25
 
+#: A full row turns not full again only this far below its target, m (chosen: one IPM
+#: height step, ipm_eval.ipm_output.HEIGHT_STEP_M).
+FULL_HYSTERESIS_M = 0.05
+
 #: Allowed targets, m relative to the near rim (chosen: a cart is at most 6 m deep, see
 #: CartSpec.depth_m, and grain heaped 2 m above the rim is beyond any cart).
 TARGET_RANGE_M = (-6.0, 2.0)
@@ -82,6 +90,8 @@ class FillStrategyConfig:
         from the desired row's centre (seed 5.2.3, scenario C: the auger is switched on
         once the boot has reached the row); a move to the next row keeps it on. None =
         the auger pours while travelling (default; the closed loop's scenarios set 1).
+    full_hysteresis_m : a full row turns not full again only below target − this, m,
+        >= 0 (chosen default: 0.05 m, one IPM height step; 0 = Eq. 4.1 at every update).
     """
 
     strategy: Strategy = "F2B"
@@ -96,6 +106,7 @@ class FillStrategyConfig:
     angle_of_repose_deg: float = 23.0
     default_impact_column: float = 8.5
     travel_tolerance_rows: float | None = None
+    full_hysteresis_m: float = FULL_HYSTERESIS_M
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -122,6 +133,7 @@ class FillStrategyConfig:
         _check_range("rate_window_s", self.rate_window_s, 0.0, 3600.0, lo_open=True)
         if self.travel_tolerance_rows is not None:
             _check_range("travel_tolerance_rows", self.travel_tolerance_rows, 0.0, 32.0)
+        _check_range("full_hysteresis_m", self.full_hysteresis_m, 0.0, 6.0)
         _check_range("angle_of_repose_deg", self.angle_of_repose_deg, 0.0, 89.0, lo_open=True)
         _check_range(
             "default_impact_column", self.default_impact_column, 0.0, IPM_GRID_SHAPE[1] - 1
@@ -256,6 +268,7 @@ class FillController:
         self._metrics_at_loss = self._metrics.copy()
         self._rates = np.zeros(self.n_rows)
         self._desired_x_m: float | None = None
+        self._was_full: dict[float, np.ndarray] = {}
 
     def row_centre_x_m(self, row: int) -> float:
         """Cart-frame x of a row's centre, m."""
@@ -371,9 +384,15 @@ class FillController:
         return self.config.strategy in ("F2B2F", "M2B2F")
 
     def _full(self, target_m: float) -> np.ndarray:
-        """(R,) bool, Eq. 4.1 (NaN, never seen, is not full); first and last always full."""
+        """(R,) bool, Eq. 4.1 (NaN, never seen, is not full) with the hysteresis of rows
+        found full before at this target; first and last always full. The same for every
+        call within an update."""
+        was = self._was_full.get(target_m)
         with np.errstate(invalid="ignore"):
             full = self._metrics > target_m
+            if was is not None:
+                full |= was & (self._metrics > target_m - self.config.full_hysteresis_m)
+        self._was_full[target_m] = full.copy()
         full[0] = full[-1] = True
         return full
 

@@ -123,6 +123,7 @@ def strategy_config(scenario: Scenario) -> FillStrategyConfig:
         edge_margin_m=c.edge_margin_m,
         perception_timeout_s=c.perception_timeout_s,
         travel_tolerance_rows=c.travel_tolerance_rows or None,
+        full_hysteresis_m=c.full_hysteresis_m,
         angle_of_repose_deg=scenario.grain.angle_of_repose_deg,
         n_rows=c.rows if c.rows else None,
         row_length_m=None if c.rows else c.row_length_m,

@@ -26,7 +26,8 @@ class ControllerSpec:
     ``machine_sync``: the plant variant (scenes.machine_sync). ``travel_tolerance_rows``:
     the auger is off while the boot is farther than this many rows from the desired row
     (seed 5.2.3, scenario C: it is switched on once the boot has arrived); 0 = never off
-    for travel. ``start_x_m``: the boot's
+    for travel. ``full_hysteresis_m``: a full row turns not full again only this far
+    below the target (0 = Eq. 4.1 at every update). ``start_x_m``: the boot's
     cart-frame x when the loop starts; NaN = the scenario's first unload waypoint.
     """
 
@@ -41,6 +42,7 @@ class ControllerSpec:
     edge_margin_m: float = field(default=0.3, metadata=bounds(0.0, 15.0, unit="m"))
     perception_timeout_s: float = field(default=5.0, metadata=bounds(0.0, 3600.0, unit="s"))
     travel_tolerance_rows: float = field(default=1.0, metadata=bounds(0.0, 32.0))
+    full_hysteresis_m: float = field(default=0.05, metadata=bounds(0.0, 6.0, unit="m"))
     start_x_m: float = math.nan
 
     def __post_init__(self) -> None:

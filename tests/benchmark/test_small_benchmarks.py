@@ -46,6 +46,13 @@ def test_loop_benchmark_quick() -> None:
         "fusion_and_control",
         "plant",
     }
+    assert set(figures["rtf_peers"]) == {
+        "default",
+        "full_frames",
+        "sensed_after_control",
+        "full_frames_sensed_after_control",
+    }
+    assert all(rtf > 0 for rtf in figures["rtf_peers"].values())
 
 
 def test_all_runs_every_registered_benchmark_into_one_results_file(

@@ -123,6 +123,28 @@ def test_exactly_at_target_is_not_full() -> None:
     assert cmd.rows_full[1:-1] == (False,) * 7  # Eq. 4.1 uses a strict ">"
 
 
+@pytest.mark.parametrize("hysteresis_m", [0.0, 0.05])
+def test_a_row_at_the_target_stays_full_within_the_hysteresis(hysteresis_m: float) -> None:
+    """B2F, row 1 filled to 1 mm above the target, then its estimate flickers 1 mm around
+    it: with the hysteresis the boot stays on row 2; with none (Eq. 4.1 at every update)
+    it is sent back to row 1 at every dip. A real drop beyond the hysteresis unmarks the
+    row."""
+    c = controller(strategy="B2F", full_hysteresis_m=hysteresis_m)
+    heights = [-1.0] * 9
+    heights[1] = -0.299
+    assert c.update(0.0, rows_grid(heights, 9), True, 0.0).row == 2
+    rows = []
+    for k, h in enumerate([-0.301, -0.299, -0.3005, -0.2995, -0.34]):
+        heights[1] = h
+        rows.append(c.update(0.2 * (k + 1), rows_grid(heights, 9), True, 0.0).row)
+    if hysteresis_m > 0.0:
+        assert rows == [2, 2, 2, 2, 2]
+    else:
+        assert rows == [1, 2, 1, 2, 1]
+    heights[1] = -0.36  # 6 cm below: not full whatever the hysteresis
+    assert c.update(2.0, rows_grid(heights, 9), True, 0.0).row == 1
+
+
 def test_f2b_and_b2f_pick_the_first_not_full_row() -> None:
     heights = [-1, -0.2, -0.4, -0.2, -0.4, -0.4, -0.2, -0.2, -1]
     f2b = controller(strategy="F2B").update(0.0, rows_grid(heights, 9), True, 0.0)
@@ -263,6 +285,7 @@ def test_extrapolated_row_becomes_full_during_the_loss() -> None:
         ({"rate_window_s": -1.0}, "rate_window_s"),
         ({"angle_of_repose_deg": 90.0}, "angle_of_repose_deg"),
         ({"default_impact_column": 18.0}, "default_impact_column"),
+        ({"full_hysteresis_m": -0.01}, "full_hysteresis_m"),
     ],
 )
 def test_bad_config_names_the_parameter(kw: dict[str, object], name: str) -> None:
