@@ -11,9 +11,10 @@ fusion's predictor, the controller and the plant. Targets: ``rtf_stereo_fusion_7
 >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
 
 Peers, each the same run (the same result, :func:`ipm_eval.loop.run_loop`) over the
-first :data:`PEER_DURATION_S` s, in the same process: the default, every pixel formed
-(``full_frames``), every tick sensed after the last one's control (``sense_ahead``
-off), and both — what the IPM's window and sensing ahead each buy.
+first :data:`PEER_DURATION_S` s, in the same process, :data:`PEER_ROUNDS` interleaved
+rounds, the best of each: the default, every pixel formed (``full_frames``), every tick
+sensed after the last one's control (``sense_ahead`` off), and both — what the IPM's
+window and sensing ahead each buy.
 """
 
 from __future__ import annotations
@@ -33,8 +34,10 @@ QUICK_STEREO_DURATION_S = 4.0
 #: a fifth from one minute to the next), every run is reported.
 GROUND_TRUTH_REPEATS = 3
 STEREO_REPEATS = 2
-#: Simulated seconds of each peer run (quick: the quick stereo run's).
-PEER_DURATION_S = 30.0
+#: Simulated seconds of each peer run (quick: the quick stereo run's), and rounds of all
+#: peers (interleaved, so the machine's drift falls on all alike; the best run counts).
+PEER_DURATION_S = 20.0
+PEER_ROUNDS = 2
 #: The peers: name → (full_frames, sense_ahead) of run_loop.
 PEERS: dict[str, tuple[bool, bool]] = {
     "default": (False, True),
@@ -67,12 +70,11 @@ def run(quick: bool) -> dict[str, Any]:
     peer_s = dataclasses.replace(
         s, duration_s=QUICK_STEREO_DURATION_S if quick else PEER_DURATION_S
     )
-    peers = {
-        name: run_loop(peer_s, "stereo+fusion", full_frames=full, sense_ahead=ahead).metrics[
-            "realtime_factor"
-        ]
-        for name, (full, ahead) in PEERS.items()
-    }
+    peers = dict.fromkeys(PEERS, 0.0)
+    for _ in range(1 if quick else PEER_ROUNDS):
+        for name, (full, ahead) in PEERS.items():
+            run = run_loop(peer_s, "stereo+fusion", full_frames=full, sense_ahead=ahead)
+            peers[name] = max(peers[name], run.metrics["realtime_factor"])
     return {
         "scenario": SCENARIO,
         "rtf_stereo_fusion_720p": stereo["realtime_factor"],

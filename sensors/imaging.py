@@ -98,7 +98,11 @@ def form_image(
     if metering:
         roi_mask = _check_roi(roi_mask, shape)
     read = radiance_needed(spec, shape, formed, roi_mask, rain is not None)
-    scene = check_radiance(arr if read is None else arr[read])
+    scene = arr if read is None else arr[read]
+    if spec.exposure.mode != "auto" or scene.dtype != np.float32:
+        # (auto-exposure's meter reads every pixel read in one pass and raises on NaN or
+        # negative values itself)
+        scene = check_radiance(scene)
     if rain is not None:
         scene = rain.apply(scene)
     if dust is not None:
