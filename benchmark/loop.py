@@ -132,7 +132,8 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     note = (
         "Per stereo+fusion tick (ms): "
         + ", ".join(f"{k} {v:.0f}" for k, v in ms.items())
-        + f" (the best run). Stereo: {figures['stereo_duration_s']:g} s simulated, "
+        + " (the best run; a tick is sensed while the one before is perceived, so the "
+        f"stages overlap). Stereo: {figures['stereo_duration_s']:g} s simulated, "
         f"runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])}; ground truth: "
         f"the full {SCENARIO}, runs at {_factors(figures['rtf_ground_truth_runs'])}. "
         f"{figures['stereo_ticks_sensed_ahead']} of {figures['stereo_ticks'] - 1} ticks were "

@@ -8,8 +8,11 @@ Every perception tick (``scenario.perception.rate_hz``, seed 5 Hz):
 2. GNSS (:class:`scenes.GnssPair`) measures the boot's position over the cart, as the
    unloading controller knows it (Eq. 5.1-5.4).
 3. Only what the perception asks for is produced (:mod:`ipm_eval.perception`): a formed
-   stereo pair, a LiDAR scan, or the truth; inside an outage window nothing is produced
-   and the IPM reports ``not_ready``.
+   stereo pair (only the window of it the perception reads, when it says), a LiDAR scan,
+   or the truth; inside an outage window nothing is produced and the IPM reports
+   ``not_ready``. Rendered sensors sense the next tick in a worker thread while this one
+   is perceived and controlled, on the guess that the command stays; a wrong guess is
+   sensed again, so the run is the same as sensing after the control.
 4. With ``stereo+fusion`` the fusion estimator (chapter 6) turns the message into a full
    profile; a model-only predictor from the same start runs beside it for comparison.
    The camera-only estimate is the last ``active`` message, held through ``not_ready``

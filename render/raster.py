@@ -52,6 +52,10 @@ Passes
    geometry was drawn.
 
 Parts whose bounding box lies wholly beyond one clip plane of a view are not drawn in it.
+A view may be limited to a window of its pixels (``windows`` of
+:meth:`Rasterizer.render_views`): the scissor keeps the others from being drawn, parts
+outside the window's frustum are not drawn, and every pixel inside it has the bytes of
+the whole image (the shadow map is fitted to the whole views either way).
 
 GPU buffers are cached per :class:`~render.geometry.MeshPart` (by identity and
 ``version``): only changed parts are uploaded again, and buffers of parts no longer in
