@@ -4,7 +4,7 @@ Scenario A (half-full Brandt 1020XR, back to front, day) with ``stereo+fusion`` 
 1280 × 720 — every tick renders the IPM stereo pair, forms both images, runs the
 reference IPM, fusion, the model-only predictor, the controller and the plant — and with
 ``ground_truth`` (nothing rendered). Each run's wall time is split by stage
-(``metrics.stage_wall_s``). The stereo run is made twice and the ground-truth one three
+(``metrics.stage_wall_s``). The stereo run is made twice and the ground-truth one five
 times; the best run is the figure and every run is reported. Peer: the seed's fusion
 alone ran at about 15× real time in MATLAB (Table 6.2); the ground-truth loop runs
 fusion's predictor, the controller and the plant. Targets: ``rtf_stereo_fusion_720p``
@@ -32,12 +32,12 @@ STEREO_DURATION_S = 120.0
 QUICK_STEREO_DURATION_S = 4.0
 #: Runs of each; the figure is the best run (the machine is shared: its speed changes by
 #: a fifth from one minute to the next), every run is reported.
-GROUND_TRUTH_REPEATS = 3
+GROUND_TRUTH_REPEATS = 5
 STEREO_REPEATS = 2
 #: Simulated seconds of each peer run (quick: the quick stereo run's), and rounds of all
 #: peers (interleaved, so the machine's drift falls on all alike; the best run counts).
 PEER_DURATION_S = 20.0
-PEER_ROUNDS = 2
+PEER_ROUNDS = 3
 #: The peers: name → (full_frames, sense_ahead) of run_loop.
 PEERS: dict[str, tuple[bool, bool]] = {
     "default": (False, True),
