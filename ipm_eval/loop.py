@@ -218,23 +218,14 @@ def run_loop(
     from ipm_eval.stereo_ipm import StreamState
     from sensors.capture import frame_rng
 
-    def advance(plant: _Plant, auger_on: bool) -> float:
-        """One perception period of the plant, in place; returns its wall time, s."""
-        clock = time.perf_counter()
-        for _ in range(n_sub):
-            x = geometry.boot_x_cart_m(plant.sync.position_m)
-            plant.model.step((x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
-            plant.sync.step(dt)
-        return time.perf_counter() - clock
-
-    def sense(k: int, plant: _Plant, auger_on: bool, plant_s: float) -> _Tick:
+    def sense(k: int, plant: _Plant, auger_on: bool, plant_s: float = 0.0) -> _Tick:
         """Tick ``k``'s world from the plant and what the sensors make of it."""
         t = k * period
         boot = (geometry.boot_x_cart_m(plant.sync.position_m), boot_y, boot_z)
         impact = plant.model.impact_point(boot)
         surface = plant.model.heightmap
         world = compose_world(s, t, surface, boot, flow_m3s if auger_on else 0.0, impact)
-        tick = _Tick(k, t, plant, boot, impact, surface, world, plant_s=plant_s)
+        tick = _Tick(t, plant, boot, impact, surface, world, plant_s=plant_s)
         clock = time.perf_counter()
         if not spec.in_outage(t):
             if capturer is not None:
@@ -247,10 +238,15 @@ def run_loop(
         tick.sensors_s = time.perf_counter() - clock
         return tick
 
-    def ahead(k: int, plant: _Plant, auger_on: bool) -> _Tick:
-        """Tick ``k`` sensed ahead, on the assumption that the controller keeps the auger
-        as it is and sends no nudge (``plant``: a copy, advanced here)."""
-        return sense(k, plant, auger_on, advance(plant, auger_on))
+    def next_tick(k: int, plant: _Plant, auger_on: bool) -> _Tick:
+        """Tick ``k``: ``plant`` (tick k − 1's, nudged as commanded) advanced one period in
+        place with the auger ``auger_on``, then sensed."""
+        clock = time.perf_counter()
+        for _ in range(n_sub):
+            x = geometry.boot_x_cart_m(plant.sync.position_m)
+            plant.model.step((x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
+            plant.sync.step(dt)
+        return sense(k, plant, auger_on, time.perf_counter() - clock)
 
     # Rendered sensors take most of a tick; they sense tick k + 1 in a worker while tick k
     # is perceived and controlled, from a copy of the plant advanced as if the command
@@ -260,7 +256,7 @@ def run_loop(
     rendered = capturer is not None or lidar is not None
     workers = ThreadPoolExecutor(1) if sense_ahead and rendered else None
     wall_start = time.perf_counter()
-    tick = sense(0, _Plant(model, sync), auger_on, 0.0)
+    tick = sense(0, _Plant(model, sync), auger_on)
     try:
         for k in range(n_ticks + 1):
             t, world, boot, impact = tick.t, tick.world, tick.boot, tick.impact
@@ -275,7 +271,8 @@ def run_loop(
             guess: tuple[Future[_Tick], bool, Any] | None = None
             if workers is not None and k < n_ticks:
                 lens = None if capturer is None else capturer.lens_state()
-                guess = (workers.submit(ahead, k + 1, plant.copy(), auger_on), auger_on, lens)
+                # on a copy: the command may still change the true plant
+                guess = (workers.submit(next_tick, k + 1, plant.copy(), auger_on), auger_on, lens)
             frame = None
             if spec.in_outage(t):
                 obs = IPMOutput.not_ready(t)
@@ -365,12 +362,11 @@ def run_loop(
                     continue
                 if capturer is not None:
                     capturer.restore_lens_state(lens)
-            tick = sense(k + 1, plant, auger_on, advance(plant, auger_on))
+            tick = next_tick(k + 1, plant, auger_on)
     finally:
         if workers is not None:
             workers.shutdown(wait=True)
     wall_s = time.perf_counter() - wall_start
-    model, sync = tick.plant.model, tick.plant.sync
 
     final_cell = impact_cell_of(model.impact_point((boot_x, boot_y, boot_z)), cart)
     column = 0.5 * (IPM_GRID_SHAPE[1] - 1) if final_cell is None else float(final_cell[1])
@@ -402,7 +398,6 @@ class _Tick:
     """One tick's plant, world and sensor data (``sensors_s``, ``plant_s``: the wall time
     spent sensing it and advancing the plant to it, s)."""
 
-    k: int
     t: float
     plant: _Plant
     boot: tuple[float, float, float]

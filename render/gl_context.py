@@ -446,13 +446,11 @@ class RenderTarget:
             )
         return target
 
-    def read(
-        self, gl: Any, name: str, window: tuple[int, int, int, int] | None = None
-    ) -> np.ndarray:
+    def read(self, gl: Any, name: str, window: tuple[slice, slice] | None = None) -> np.ndarray:
         """Read attachment ``"rgb"``, ``"depth"`` or ``"labels"`` into its preallocated
-        array (row 0 = window y 0) and return that array. ``window``: (r0, r1, c0, c1),
-        read only rows r0 .. r1 and columns c0 .. c1 into their place in the array (the
-        rest keeps what it held)."""
+        array (row 0 = window y 0) and return that array. ``window``: (rows, columns)
+        slices with explicit bounds, read only those pixels into their place in the array
+        (the rest keeps what it held)."""
         from OpenGL.raw.GL.VERSION.GL_1_0 import glReadPixels
 
         index, fmt, kind, array = {
@@ -460,7 +458,8 @@ class RenderTarget:
             "depth": (1, gl.GL_RED, gl.GL_FLOAT, self.depth),
             "labels": (2, gl.GL_RED_INTEGER, gl.GL_UNSIGNED_BYTE, self.labels),
         }[name]
-        r0, r1, c0, c1 = (0, self.height, 0, self.width) if window is None else window
+        rows, cols = (slice(0, self.height), slice(0, self.width)) if window is None else window
+        r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop
         gl.glBindFramebuffer(gl.GL_READ_FRAMEBUFFER, self.fbo)
         gl.glPixelStorei(gl.GL_PACK_ALIGNMENT, 1)
         gl.glPixelStorei(gl.GL_PACK_ROW_LENGTH, self.width)

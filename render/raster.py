@@ -169,7 +169,7 @@ class _View:
     far: float
     clip: np.ndarray
     asked: tuple[str, ...]
-    window: tuple[int, int, int, int] | None = None
+    window: _Window | None = None
 
     @classmethod
     def of(
@@ -180,7 +180,7 @@ class _View:
         T_world_cam: np.ndarray,
         asked: tuple[str, ...],
         scene_box: np.ndarray,
-        window: tuple[int, int, int, int] | None = None,
+        window: _Window | None = None,
     ) -> _View:
         cam_pos = T_world_cam[:3, 3].copy()
         R = T_world_cam[:3, :3]
@@ -204,9 +204,10 @@ class _View:
         if self.window is None:
             gl.glDisable(gl.GL_SCISSOR_TEST)
             return
-        r0, r1, c0, c1 = self.window
+        rows, cols = self.window
         gl.glEnable(gl.GL_SCISSOR_TEST)
-        gl.glScissor(c0, r0, c1 - c0, r1 - r0)  # row r is window y r (clip_from_cam)
+        # row r is window y r (clip_from_cam)
+        gl.glScissor(cols.start, rows.start, cols.stop - cols.start, rows.stop - rows.start)
 
     def nearest_first(
         self, drawn: list[tuple[MeshPart, PartBuffers]]
@@ -246,8 +247,8 @@ def clip_from_cam(K: np.ndarray, width: int, height: int, near: float, far: floa
     return P
 
 
-#: (r0, r1, c0, c1): rows r0 .. r1 and columns c0 .. c1 of an image.
-_Window = tuple[int, int, int, int]
+#: (rows, columns) slices of an image, bounds explicit (render.geometry.image_window).
+_Window = tuple[slice, slice]
 
 
 def copy_window(array: np.ndarray, output: str, window: tuple[slice, slice] | None) -> np.ndarray:
@@ -262,26 +263,19 @@ def copy_window(array: np.ndarray, output: str, window: tuple[slice, slice] | No
     return out
 
 
-def _window_from_clip(window: tuple[int, int, int, int], width: int, height: int) -> np.ndarray:
+def _window_from_clip(window: _Window, width: int, height: int) -> np.ndarray:
     """(4, 4) map of clip space onto the clip space of the pixels of ``window`` (rows r0 ..
     r1, columns c0 .. c1): NDC x from 2·c0/W − 1 .. 2·c1/W − 1 (y likewise with rows, row r
     at window y r) to −1 .. 1; z and w unchanged."""
-    r0, r1, c0, c1 = window
+    rows, cols = window
     S = np.eye(4)
-    for axis, (lo, hi, size) in enumerate(((c0, c1, width), (r0, r1, height))):
+    for axis, (lo, hi, size) in enumerate(
+        ((cols.start, cols.stop, width), (rows.start, rows.stop, height))
+    ):
         a, b = 2.0 * lo / size - 1.0, 2.0 * hi / size - 1.0
         S[axis, axis] = 2.0 / (b - a)
         S[axis, 3] = -(b + a) / (b - a)
     return S
-
-
-def _check_window(window: object, width: int, height: int) -> _Window | None:
-    """(r0, r1, c0, c1) of a (rows, columns) slice pair within a width × height image;
-    None for None."""
-    if window is None:
-        return None
-    rows, cols = image_window(window, (height, width))  # type: ignore[arg-type]
-    return rows.start, rows.stop, cols.start, cols.stop
 
 
 def _camera_arrays(camera: CameraLike) -> tuple[np.ndarray, int, int, np.ndarray]:
@@ -507,7 +501,8 @@ class Rasterizer:
         views = []
         for cam, a, window in zip(cameras, asked_per_view, windows, strict=True):
             K, width, height, T = _camera_arrays(cam)
-            views.append((K, width, height, T, a, _check_window(window, width, height)))
+            checked = None if window is None else image_window(window, (height, width))
+            views.append((K, width, height, T, a, checked))
 
         ctx = self._context()
         with ctx.lock:
@@ -649,13 +644,7 @@ class Rasterizer:
             arrays = {}
             for name in view.asked:
                 array = target.read(gl, name, view.window)
-                if copy:
-                    window = None
-                    if view.window is not None:
-                        r0, r1, c0, c1 = view.window
-                        window = (slice(r0, r1), slice(c0, c1))
-                    array = copy_window(array, name, window)
-                arrays[name] = array
+                arrays[name] = copy_window(array, name, view.window) if copy else array
             out.append(arrays)
         gl.glBindVertexArray(0)
         gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, 0)

@@ -61,7 +61,8 @@ class NoiseSpec:
     # variance and differs only in skew (1/sqrt(electrons)); "hybrid" draws exactly where
     # the mean charge is below sensors.noise.POISSON_BELOW_E (dark pixels, where the skew
     # matters) and the Gaussian elsewhere. Both run as one compiled pass: forming a
-    # 1280x720 pair takes 46-51 ms against 364 ms with "poisson" (benchmark camera).
+    # 1280x720 pair takes 46-51 ms against 364-392 ms with "poisson" (benchmark camera,
+    # two runs).
     shot_noise: Literal["poisson", "fast", "hybrid"] = "poisson"
 
 
