@@ -38,7 +38,7 @@ from scenes.specs import CartSpec
 from scenes.world import WorldState
 from sensors.camera import PinholeCamera
 
-# -- constants (one place, STYLE.md 10) -----------------------------------------------------
+# -- constants (one place) ------------------------------------------------------------------
 
 #: Depth match of a visible point: absolute part, m (chosen: above the float32 depth
 #: buffer's error and the cm gap between the mesh's triangles and the bilinear surface).

@@ -14,9 +14,10 @@ rim, NaN where not seen) this module
 
 Interpretations of the printed equations:
 
-- Eq. 6.3 prints ``h_i = h(x_i, y_i) − r / tan α_p``. As for Eq. 3.1 (DESIGN.md), a slope
-  of angle α_p drops ``r · tan α_p`` over a run r, so the cone is
-  ``h_i(x, y) = h_perception(x_i, y_i) − r · tan α_p`` with r the horizontal distance in m.
+- Eq. 6.3 prints ``h_i = h(x_i, y_i) − r / tan α_p``. As for Eq. 3.1 (docs/design.md,
+  "Corrections to the seed's equations"), a slope of angle α_p drops ``r · tan α_p`` over
+  a run r, so the cone is ``h_i(x, y) = h_perception(x_i, y_i) − r · tan α_p`` with r the
+  horizontal distance in m.
 - "Between the highest and lowest point" is read as the shortest stretch joining a
   highest and a lowest cell of the cross-section (ties broken toward each other), so a
   flat floor or a plateau at either end does not enter the fit. A fit needs at least

@@ -84,7 +84,7 @@ if TYPE_CHECKING:
     from scenes.world import LidarMountSpec, WorldState
     from sensors.lidar import Method
 
-# -- tolerances and constants (one place, STYLE.md 10) --------------------------------------
+# -- tolerances and constants (one place) --------------------------------------------------
 
 #: RANSAC inlier distance of the ground fit, m: 3 σ of the OS0's 1.5 cm base range noise
 #: (sensors.lidar._OS0) — chosen; a grass or stubble field needs more.

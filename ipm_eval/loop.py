@@ -1,5 +1,5 @@
 """The closed unloading loop: plant → world → sensors → perception → fusion → controller →
-plant (DESIGN.md, "Evaluation"; seed chapters 4-6).
+plant (seed chapters 4-6).
 
 Every perception tick (``scenario.perception.rate_hz``, seed 5 Hz):
 

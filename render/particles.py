@@ -4,7 +4,7 @@ Each particle is a small octahedron (6 vertices, 8 faces). A part holds a fixed 
 particles (its capacity) so its face count never changes; particles not in use collapse
 onto the boot point as zero-area triangles.
 
-Randomness (STYLE.md 9): every frame draws from
+Randomness (docs/design.md, "Randomness and determinism"): every frame draws from
 ``default_rng(SeedSequence([world.seed, frame_index]))`` with ``frame_index =
 round(world.t_s · 1000)`` (one index per millisecond), spawned into two child streams, the
 first for the stream and the second for the dust, so neither depends on the other's

@@ -1,7 +1,7 @@
 """Vehicle meshes in their own frames: the grain cart, the combine, the tractor, the auger.
 
 Every builder returns :class:`LocalPart` objects whose vertices are in the vehicle's frame
-(DESIGN.md, frames: x forward, y left, z up; the cart frame is centred on the inner
+(docs/design.md, "Frames": x forward, y left, z up; the cart frame is centred on the inner
 floor's footprint with z = 0 at the lowest floor point; the combine and tractor frames sit
 at the GNSS antenna projected to the ground). :mod:`render.meshes` moves them into the world
 with the vehicle's pose. Solids are closed, wound counter-clockwise seen from outside

@@ -1,4 +1,5 @@
-"""The grain fill model (seed section 3.1.2), with the corrections of DESIGN.md.
+"""The grain fill model (seed section 3.1.2), with the corrections of docs/design.md
+("Corrections to the seed's equations").
 
 Per pour, grain landing at an impact point forms the tended cone of Eq. 3.1/3.3, whose
 free slope is tan α (the printed r / tan α is a typo), with an elliptical back half of

@@ -56,7 +56,7 @@ class MeshFileSpec:
 @dataclass(frozen=True)
 class CartSpec:
     """A grain cart. Interior dimensions; the cart frame is centred on the inner floor's
-    footprint with z = 0 at the lowest floor point (DESIGN.md, frames)."""
+    footprint with z = 0 at the lowest floor point (docs/design.md, "Frames")."""
 
     name: str = "custom cart"
     length_m: float = field(default=8.5, metadata=bounds(0.5, 30.0, unit="m"))

@@ -219,12 +219,13 @@ def uniform_elevations(top_deg: float, bottom_deg: float, channels: int) -> tupl
 
 
 #: Ouster OS0 (Rev 6/7 datasheets): 90° vertical field of view, "uniform" beam spacing
-#: (REFERENCE.md: about +45° to −46° in real calibration files; taken as ±45°), 512, 1024
-#: or 2048 columns at 10 Hz. Minimum and maximum range of the OS0 were not found: chosen
-#: 0.5 m and 50 m (a short-range unit; the OS1 datasheet gives 0.8-120 m). Precision: the
-#: seed gives ±1.5-5 cm for its OS0-64 and Ouster states repeatability as 1 σ (OS1
-#: datasheet: ±1.5 cm at high SNR, ±3 cm at SNR 100); chosen σ(d) = 1.5 cm + 0.002·d,
-#: the slope O3DE uses for the OS0-64, which reaches 5 cm at 17.5 m.
+#: (about +45° to −46° in the calibration files of real OS0-32 and OS0-128 "uniform" units;
+#: taken as ±45°), 512, 1024 or 2048 columns at 10 Hz. Minimum and maximum range of the
+#: OS0 were not found: chosen 0.5 m and 50 m (a short-range unit; the OS1 datasheet gives
+#: 0.8-120 m). Precision: the seed gives ±1.5-5 cm for its OS0-64 and Ouster states
+#: repeatability as 1 σ (OS1 datasheet: ±1.5 cm at high SNR, ±3 cm at SNR 100); chosen
+#: σ(d) = 1.5 cm + 0.002·d, the slope O3DE uses for the OS0-64, which reaches 5 cm at
+#: 17.5 m.
 _OS0 = {
     "hfov_deg": 360.0,
     "rate_hz": 10.0,

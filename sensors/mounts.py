@@ -2,8 +2,8 @@
 
 :func:`mount_pose` returns ``T_world_sensor`` (4, 4) float64, by default of the sensor's
 optical frame (OpenCV: x right, y down, z forward); ``frame="body"`` gives the sensor's
-body frame (x forward along the optical axis, y left, z up — the LiDAR convention of
-DESIGN.md).
+body frame (x forward along the optical axis, y left, z up — the LiDAR frame of
+docs/design.md, "Frames").
 
 Mount kinds (:class:`scenes.world.MountSpec`):
 

@@ -5,7 +5,7 @@ right one ``baseline_m`` along the left camera's +x axis (the IPM of seed sectio
 20 cm baseline, 130° horizontal field of view). Rows are epipolar lines: a point at depth
 Z (m along the optical axis, the same in both cameras) seen at left pixel (u, v) appears
 at right pixel (u − d, v) with disparity d = f·B/Z px, and back-projects as
-X = (u − cx)·Z/f, Y = (v − cy)·Z/f (REFERENCE.md, Stereo).
+X = (u − cx)·Z/f, Y = (v − cy)·Z/f (OpenCV documentation, ``cv::reprojectImageTo3D``).
 
 Calibration is written the way KITTI does (P2/P3 3×4 projection matrices of the
 rectified left/right cameras in the left camera's frame, P3[0, 3] = −f·B) and as JSON;

@@ -32,8 +32,8 @@ cameras:
     mount: {kind: auger, along_tube: 0.7, radial_deg: 0.0, pitch_deg: 24.0}  # chosen: aims at the cart centre line
     width_px: 1280
     height_px: 720
-    hfov_deg: 130.0           # seed / DESIGN.md: IPM 130 deg horizontal field of view
-    baseline_m: 0.20          # seed / DESIGN.md: 20 cm baseline
+    hfov_deg: 130.0           # seed section 5.2.1: IPM 130 deg field of view (taken as horizontal)
+    baseline_m: 0.20          # seed section 5.2.1: 20 cm baseline
   - name: chase               # an overview from behind and above the combine
     mount: {kind: combine, xyz_m: [-14.0, 3.5, 9.0], yaw_deg: 14.0, pitch_deg: 28.0}
     width_px: 1280

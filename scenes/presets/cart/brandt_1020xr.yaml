@@ -7,7 +7,7 @@ floor: flat
 wall_thickness_m: 0.05   # chosen
 floor_height_m: 0.9      # chosen
 jostle_sigma_m: 0.02     # chosen
-capacity_bu: 1000.0      # model designation (~1,000 bu class, REFERENCE.md)
+capacity_bu: 1000.0      # model designation (the 1020XR is a ~1,000 bu cart)
 wheel_diameter_m: 1.9    # chosen: 900/60R32 flotation tyres are about 1.9 m
 wheel_width_m: 0.75      # chosen
 hitch_length_m: 2.5      # chosen: front wall to hitch eye

@@ -1,6 +1,6 @@
 summary: "John Deere S790: as the S660 stream (seed gives the same), longer auger"
 name: John Deere S790
-boot_height_m: 3.85          # seed (DESIGN.md: S660/S790 boot 3.85 m above the cart floor)
+boot_height_m: 3.85          # seed section 3.1.3 gives it for the S660; taken the same here
 exit_speed_lateral_mps: 1.5  # seed
 exit_speed_down_mps: 2.0     # seed
 max_flow_bu_s: 3.8           # seed
