@@ -10,7 +10,8 @@ not depend on the light, runs once per fill state.
 Per frame the stereo IPM is scored on the IPM grid (:func:`ipm_eval.heightmap_errors`,
 the Eq. 6.11 window around the impact cell) and on the grain pixels against the true
 disparity (KITTI D1, Middlebury bad-2). A frame is *confidently wrong* when the IPM says
-``active`` and its MAE exceeds :data:`CONFIDENTLY_WRONG_MAE_M`.
+``active`` and its MAE is over 15 cm (:func:`ipm_eval.metrics.confidently_wrong`, the
+verdict ``grainsim score`` gives too: an MAE of exactly three 5 cm steps is not over).
 
 Outputs: ``frames.csv`` (one row per stereo frame), ``lidar.csv`` (one row per fill
 state), ``figures/frame_NNNN_<condition>.png`` (truth, estimate and error maps),
@@ -29,7 +30,7 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,8 +40,9 @@ from scenes import Scenario, load_scenario
 from scenes.constants import BUSHEL_M3
 from scenes.world import CameraSpec, LidarMountSpec, Timeline, WorldState
 
-#: MAE above which an ``active`` frame is confidently wrong, m (issue 5: 15 cm).
-CONFIDENTLY_WRONG_MAE_M = 0.15
+if TYPE_CHECKING:
+    from ipm_eval.ipm_output import IPMOutput
+
 #: Eq. 6.11 window half-sizes around the impact cell, cells (chosen: ±3 along the cart,
 #: ±3 across, about 0.8 m × 0.6 m on the IPM grid of a Parker 1348).
 DEFAULT_P, DEFAULT_Q = 3, 3
@@ -217,12 +219,51 @@ class FrameRecord:
     ipm_ms: float
 
 
+def ipm_figures(
+    out: IPMOutput,
+    truth_m: np.ndarray,
+    truth_cell: tuple[int, int] | None,
+    p: int,
+    q: int,
+) -> dict[str, Any]:
+    """The IPM grid's columns of one frame in ``frames.csv``, and its verdict.
+
+    out: the IPM message. truth_m: (32, 18) float32 true heights above the near rim, m,
+    NaN = no truth. truth_cell: the true impact cell, or None (the Eq. 6.11 window is then
+    around the IPM's own impact cell, and NaN when it has none). p, q: the Eq. 6.11
+    half-window along and across the cart, cells. Returns ``mae_m`` ... ``share_over_15cm``
+    (:func:`ipm_eval.heightmap_errors`), ``neighbourhood_mae_m``, ``impact_cell`` and
+    ``true_impact_cell`` (as text, "" for none) and ``confidently_wrong``.
+    """
+    from ipm_eval.metrics import confidently_wrong, heightmap_errors, neighbourhood_mae
+
+    err = heightmap_errors(out.heights_m, truth_m)
+    window = truth_cell or out.impact_cell
+    nb = (
+        neighbourhood_mae(out.heights_m, truth_m, window, p, q).mae_m
+        if window is not None
+        else math.nan
+    )
+    return {
+        "mae_m": err.mae_m,
+        "bias_m": err.bias_m,
+        "rmse_m": err.rmse_m,
+        "nmad_m": err.nmad_m,
+        "coverage": err.coverage,
+        "share_over_15cm": err.share_over_15cm,
+        "neighbourhood_mae_m": nb,
+        "impact_cell": "" if out.impact_cell is None else f"{out.impact_cell}",
+        "true_impact_cell": "" if truth_cell is None else f"{truth_cell}",
+        "confidently_wrong": confidently_wrong(out.status, err.mae_m),
+    }
+
+
 def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
     """Run the plan: yields one :class:`FrameRecord` per stereo frame and, once per fill
     state with a LiDAR, a dict of the LiDAR pipeline's figures (key ``"lidar"``)."""
     from ipm_eval.ipm_output import IPMOutput
     from ipm_eval.lidar_benchmark import benchmark_heightmap
-    from ipm_eval.metrics import bad_n, d1_all, heightmap_errors, neighbourhood_mae
+    from ipm_eval.metrics import bad_n, d1_all, heightmap_errors
     from ipm_eval.stereo_ipm import StereoIPM, StreamState
     from render.geometry import Label
     from sensors.capture import StereoCapturer, frame_rng
@@ -275,13 +316,7 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
             )
             ms = 1000.0 * (time.perf_counter() - start)
             out = res.output
-            err = heightmap_errors(out.heights_m, truth)
-            window = truth_cell or out.impact_cell
-            nb = (
-                neighbourhood_mae(out.heights_m, truth, window, plan.p, plan.q).mae_m
-                if window is not None
-                else math.nan
-            )
+            figures = ipm_figures(out, truth, truth_cell, plan.p, plan.q)
             row: dict[str, Any] = {
                 "frame": index,
                 "t_s": t_s,
@@ -291,20 +326,10 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
                 "status": out.status,
                 "reason": res.reason,
                 "valid_share": round(res.valid_share, 6),
-                "mae_m": err.mae_m,
-                "bias_m": err.bias_m,
-                "rmse_m": err.rmse_m,
-                "nmad_m": err.nmad_m,
-                "coverage": err.coverage,
-                "share_over_15cm": err.share_over_15cm,
-                "neighbourhood_mae_m": nb,
-                "impact_cell": "" if out.impact_cell is None else f"{out.impact_cell}",
-                "true_impact_cell": "" if truth_cell is None else f"{truth_cell}",
+                **{k: v for k, v in figures.items() if k != "confidently_wrong"},
                 "d1": math.nan,
                 "bad2": math.nan,
-                "confidently_wrong": bool(
-                    out.status == "active" and err.mae_m > CONFIDENTLY_WRONG_MAE_M
-                ),
+                "confidently_wrong": figures["confidently_wrong"],
             }
             if res.disparity_px is not None and capture.disparity_px is not None:
                 assert capture.labels_left is not None

@@ -57,9 +57,9 @@ MAE in a (2p+1) × (2q+1) window around the *true* impact cell (when the frame h
 the distance between the predicted and the true impact cell, cells; and, when a disparity
 is supplied, KITTI D1 and Middlebury bad-2 over all valid ground-truth pixels (``all``)
 and over the grain pixels (``grain``, from ``labels_legend.json``). A frame is
-*confidently wrong* when it is ``active`` and its MAE exceeds
-:data:`grainsim.evaluate_job.CONFIDENTLY_WRONG_MAE_M` (15 cm, with the metrics' 1 µm
-slack for float32 steps).
+*confidently wrong* when it is ``active`` and its MAE is over 15 cm
+(:func:`ipm_eval.metrics.confidently_wrong`, the verdict ``grainsim evaluate-frames`` gives
+too: an MAE of exactly three 5 cm steps is not over).
 
 Overall: the mean of each heightmap figure over the ``active`` frames (frames with no seen
 cell have no MAE and are left out of the error means, not of the coverage mean); the
@@ -90,7 +90,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from grainsim.errors import UsageError
-from grainsim.evaluate_job import CONFIDENTLY_WRONG_MAE_M, DEFAULT_P, DEFAULT_Q
+from grainsim.evaluate_job import DEFAULT_P, DEFAULT_Q
 from ipm_eval.records import csv_cell, json_ready
 
 if TYPE_CHECKING:
@@ -383,7 +383,7 @@ def score_frame(
     ground-truth heights above the near rim, m, NaN = no truth. true_cell: the true impact
     cell or None. p, q: Eq. 6.11 half-window along and across the cart, cells.
     """
-    from ipm_eval.metrics import LARGE_ERROR_SLACK_M, heightmap_errors, neighbourhood_mae
+    from ipm_eval.metrics import confidently_wrong, heightmap_errors, neighbourhood_mae
 
     err = heightmap_errors(message.heights_m, truth_m)
     row: dict[str, Any] = {
@@ -391,9 +391,7 @@ def score_frame(
         "timestamp_s": message.timestamp_s,
         **asdict(err),
     }
-    # an MAE of exactly three float32 5 cm steps (0.15000000596 m) is not over 15 cm
-    wrong = err.mae_m > CONFIDENTLY_WRONG_MAE_M + LARGE_ERROR_SLACK_M
-    row["confidently_wrong"] = bool(message.status == "active" and wrong)
+    row["confidently_wrong"] = confidently_wrong(message.status, err.mae_m)
     cell = message.impact_cell
     row["impact_cell"] = cell
     row["impact_cell_error_cells"] = (

@@ -16,7 +16,12 @@ stays full until its metric falls ``full_hysteresis_m`` below the target: withou
 estimate that settles at the target (a row the boot has left is not seen being filled any
 more) flips the row full / not full from one update to the next and sends the boot back
 and forth, the auger off while it travels. The first and last rows are always full
-(spillage). Strategies (seed 4.1.1, 5.2.3):
+(Eq. 4.1, against spillage over the end walls), so no strategy sends the boot to them and
+they are not filled to the target: an end row holds the grain that runs into it off its
+neighbour's pile. Grain at rest is nowhere steeper than its angle of repose, so on the true
+surface, rows seen in full, an end row ends no lower than its neighbour's metric less
+tan θ times the distance between the two rows' centres (0.25 m for 0.6 m rows of corn at
+23°). Strategies (seed 4.1.1, 5.2.3):
 
 * ``"F2B"``: first not-full row from the front (+x); ``"B2F"``: from the back.
 * ``"F2B2F"``: F2B with the lower ``first_pass_target_m``, then B2F with the target.

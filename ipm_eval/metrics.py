@@ -1,5 +1,6 @@
 """Frame metrics: heightmap errors against ground truth, the neighbourhood MAE of seed
-Eq. 6.11, and the stereo disparity metrics D1 (KITTI 2015) and bad-N (Middlebury v3).
+Eq. 6.11, the confidently-wrong verdict on a frame, and the stereo disparity metrics D1
+(KITTI 2015) and bad-N (Middlebury v3).
 
 All functions are pure and NaN-safe: inputs with nothing to score give NaN metrics (and
 zero counts / coverage), never an exception or a numpy warning. Errors are prediction
@@ -19,15 +20,21 @@ import numpy as np
 from ipm_eval.records import json_ready
 
 #: NMAD scale: 1.4826 · median|e − median e| estimates σ for normal errors (DEM accuracy
-#: convention, Höhle & Höhle 2009; REFERENCE.md "Heightmap error conventions").
+#: convention, Höhle & Höhle 2009).
 NMAD_SCALE = 1.4826
 
-#: Large-error threshold of ``share_over_15cm``, m (DESIGN.md "Evaluation").
+#: Large-error threshold of ``share_over_15cm``, m (chosen: three IPM height steps).
 LARGE_ERROR_M = 0.15
 
-#: Slack on ``LARGE_ERROR_M``, m. IPM heights are float32 multiples of 5 cm, so an error
-#: of exactly three steps arrives as 0.15000000596 m; 1 µm keeps it "not over 15 cm".
+#: Slack on ``LARGE_ERROR_M`` and ``CONFIDENTLY_WRONG_MAE_M``, m. IPM heights are float32
+#: multiples of 5 cm, so an error of exactly three steps arrives as 0.15000000596 m (0.15
+#: over 0) or 0.14999999851 m (−0.10 over −0.25); 1 µm, above the half-ulp of two float32
+#: heights up to 8 m (2 × 2.4e-7 m), keeps every one of them "not over 15 cm".
 LARGE_ERROR_SLACK_M = 1e-6
+
+#: MAE over which an ``active`` frame is confidently wrong, m (chosen: 15 cm, three IPM
+#: height steps).
+CONFIDENTLY_WRONG_MAE_M = 0.15
 
 #: KITTI 2015 D1 outlier: |Δd| > 3 px and |Δd| > 5 % of the true disparity (devkit
 #: ``disp_error``: ``E > tau(1) & E ./ abs(D_gt) > tau(2)``, tau = [3, 0.05]).
@@ -131,6 +138,23 @@ def heightmap_errors(
         n_cells=n,
         n_truth_cells=n_truth,
     )
+
+
+def confidently_wrong(status: str, mae_m: float) -> bool:
+    """Whether a frame is *confidently wrong*: its IPM says ``active`` and its MAE
+    (:attr:`HeightmapErrors.mae_m`) is over :data:`CONFIDENTLY_WRONG_MAE_M`, 15 cm.
+
+    status: the IPM message's status. mae_m: m; NaN (no cell seen) is never wrong.
+
+    The edge: an MAE of exactly three 5 cm steps is *not* confidently wrong. Float32
+    heights make it arrive up to 5e-7 m either side of 0.15 (0.15000000596 m for 0.15 over
+    0, 0.14999999851 m for −0.10 over −0.25; :data:`LARGE_ERROR_SLACK_M`), so "over" means
+    more than 1 µm over, as for ``share_over_15cm``, and the verdict does not depend on
+    which heights the steps lie between. One cell a step off moves an MAE over n seen
+    cells by 0.05 / n m, over 80 µm for the 576 cells of the grid: three steps and one
+    such step more is wrong, one less is not.
+    """
+    return status == "active" and bool(mae_m > CONFIDENTLY_WRONG_MAE_M + LARGE_ERROR_SLACK_M)
 
 
 @dataclass(frozen=True)

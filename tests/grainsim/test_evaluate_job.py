@@ -8,18 +8,22 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from grainsim.cli import EXIT_BAD_INPUT, main
 from grainsim.errors import UsageError
 from grainsim.evaluate_job import (
     CONDITIONS,
-    CONFIDENTLY_WRONG_MAE_M,
     fill_state_times,
+    ipm_figures,
     make_plan,
     run_evaluation,
     summarise,
 )
+from grainsim.score_job import score_frame
+from ipm_eval.ipm_output import HEIGHT_STEP_M, IPMOutput
+from ipm_eval.metrics import confidently_wrong
 from scenes import load_scenario
 
 #: The issue's bounds on the dusty and night frames.
@@ -81,7 +85,7 @@ def _row(condition: str, status: str, mae: float, coverage: float = 0.5) -> dict
         "share_over_15cm": nan,
         "d1": nan,
         "bad2": nan,
-        "confidently_wrong": status == "active" and mae > CONFIDENTLY_WRONG_MAE_M,
+        "confidently_wrong": confidently_wrong(status, mae),
     }
 
 
@@ -107,6 +111,45 @@ def test_summary_means_over_active_frames_and_counts_confidently_wrong() -> None
     assert s["ipm"]["confidently_wrong_rate"] == pytest.approx(0.25)
     assert s["lidar_benchmark"]["mae_m"] == pytest.approx(0.02)
     assert s["lidar_benchmark"]["measured_coverage"] == pytest.approx(0.7)
+
+
+def test_confidently_wrong_is_active_and_over_15_cm_beyond_float32_rounding() -> None:
+    assert not confidently_wrong("active", 0.15)
+    assert not confidently_wrong("active", 0.15 + 1e-6)  # the slack itself: not over
+    assert confidently_wrong("active", 0.15 + 2e-6)
+    assert not confidently_wrong("active", 0.15 - 2e-6)
+    assert not confidently_wrong("active", math.nan)  # nothing seen
+    assert not confidently_wrong("not_ready", 1.0)
+
+
+def _three_steps_frame(truth_steps: int, extra_steps: int) -> tuple[np.ndarray, IPMOutput]:
+    """Truth float32(k · 0.05) m in every cell, k = ``truth_steps``; the IPM reads k + 3
+    steps everywhere, and k + 3 + ``extra_steps`` in cell (0, 0)."""
+    truth_m = np.full((32, 18), np.float32(truth_steps * HEIGHT_STEP_M))
+    steps = np.full((32, 18), truth_steps + 3)
+    steps[0, 0] += extra_steps
+    return truth_m, IPMOutput(steps * HEIGHT_STEP_M, (16, 9), "active", 0.0)
+
+
+@pytest.mark.parametrize(
+    ("truth_steps", "lands"),
+    [(0, "over"), (-5, "under")],  # 0.15 over 0 → 0.15000000596; −0.10 over −0.25 → 0.1499999985
+)
+def test_an_mae_of_three_steps_is_not_confidently_wrong_for_score_and_evaluate(
+    truth_steps: int, lands: str
+) -> None:
+    """Exactly three 5 cm steps, wherever float32 puts the MAE, is not confidently wrong,
+    from ``grainsim score``'s frame scorer and from ``evaluate-frames``'s; one cell a step
+    further off (MAE 0.15 + 0.05 / 576 m) is, one cell a step nearer is not."""
+    for extra, wrong in ((0, False), (+1, True), (-1, False)):
+        truth_m, message = _three_steps_frame(truth_steps, extra)
+        scored = score_frame(message, truth_m, (16, 9), 3, 3)
+        evaluated = ipm_figures(message, truth_m, (16, 9), 3, 3)
+        assert scored["mae_m"] == evaluated["mae_m"]
+        assert scored["mae_m"] == pytest.approx(0.15 + extra * HEIGHT_STEP_M / 576, abs=1e-6)
+        if extra == 0:
+            assert (scored["mae_m"] > 0.15) == (lands == "over"), scored["mae_m"]
+        assert scored["confidently_wrong"] is evaluated["confidently_wrong"] is wrong, extra
 
 
 @pytest.fixture(scope="module")

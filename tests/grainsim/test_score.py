@@ -20,6 +20,7 @@ import grainsim.datasets
 import grainsim.score_job
 from grainsim.cli import main
 from grainsim.errors import EXIT_BAD_INPUT
+from grainsim.evaluate_job import DEFAULT_P, DEFAULT_Q, ipm_figures
 from grainsim.score_job import DATASET_FORMAT, FRAME_COLUMNS, frame_id, score_predictions
 from ipm_eval import IPMOutput
 
@@ -199,6 +200,33 @@ def test_not_ready_rate_and_confidently_wrong_over_active_frames(dataset, frames
     m = o["mean_over_active_frames"]
     assert m["mae_m"] == pytest.approx((0.2 + 0.15) / 2, abs=STEP_TOL_M)
     assert m["coverage"] == 1.0  # the not_ready frame's 0 does not enter the active mean
+
+
+def test_three_steps_edge_gives_the_verdicts_of_evaluate_frames(dataset, frames, tmp_path, capsys):
+    """Frames read three 5 cm steps high, then one seen cell a step higher or lower: MAE
+    0.15, 0.15 + 0.05 / n and 0.15 − 0.05 / n m over n seen cells. Only the one above three
+    steps is confidently wrong, and ``evaluate-frames`` scores the same messages alike."""
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    messages = []
+    for frame, extra in zip(frames, (0, +1, -1), strict=True):
+        heights = frame.ipm_heights_m.astype(np.float64) + 0.15
+        i, j = np.argwhere(np.isfinite(heights))[0]
+        heights[i, j] += extra * 0.05
+        message = IPMOutput(heights, frame.ipm_impact_cell, "active", frame.t_s)
+        message.to_npz(pred / f"{frame_id(frame.index)}.npz")
+        messages.append(message)
+    rc, doc, _ = score(capsys, dataset, pred)
+    assert rc == 0
+    rows = doc["frames"]
+    assert [r["confidently_wrong"] for r in rows] == [False, True, False]
+    for frame, message, row, extra in zip(frames, messages, rows, (0, +1, -1), strict=True):
+        expected_m = 0.15 + extra * 0.05 / row["n_cells"]
+        assert row["mae_m"] == pytest.approx(expected_m, abs=STEP_TOL_M), row["frame_id"]
+        figures = ipm_figures(
+            message, frame.ipm_heights_m, frame.ipm_impact_cell, DEFAULT_P, DEFAULT_Q
+        )
+        assert figures["confidently_wrong"] is row["confidently_wrong"], row["frame_id"]
 
 
 def test_d1_and_bad2_pool_counts_over_frames_as_kitti_does(dataset, frames, tmp_path, capsys):

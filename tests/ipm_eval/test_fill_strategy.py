@@ -29,6 +29,15 @@ def rows_grid(row_values: list[float], n_rows: int) -> np.ndarray:
     return np.repeat(np.asarray(row_values, float)[rows][:, None], NY, axis=1)
 
 
+def cone_heights(edge_m: float, j_impact: float, d_m: float, tan_repose: float) -> np.ndarray:
+    """(32, 18) heights of a heap poured along column ``j_impact``: across the cart each line
+    falls ``tan_repose`` per metre either side of its crest at y = j_impact · d, and stands
+    at ``edge_m`` in the near-rim column (j = 0, y = 0)."""
+    y_m = d_m * np.arange(NY)
+    crest_m = edge_m + j_impact * d_m * tan_repose
+    return np.tile(crest_m - np.abs(y_m - j_impact * d_m) * tan_repose, (NX, 1))
+
+
 def controller(**kw: object) -> FillController:
     cfg = dict(metric="mean", n_rows=9, target_m=-0.3)
     cfg.update(kw)
@@ -45,6 +54,88 @@ def test_rows_partition_the_cells_in_order(n_rows: int) -> None:
     assert rows[-1] == n_rows - 1
     assert np.all(np.diff(rows) >= 0)
     assert set(rows.tolist()) == set(range(n_rows))
+
+
+def test_three_rows_and_eq_5_7_shape_by_hand() -> None:
+    """Small cases worked on paper.
+
+    Rows: cell i lies in row floor((i + 0.5) · 3 / 32); (i + 0.5) · 3 < 32 holds up to
+    i = 10 and (i + 0.5) · 3 < 64 up to i = 20, so 11, 10 and 11 cells.
+
+    Eq. 5.7 with d = 0.2 m, tan θ = 0.25 (d tan θ = 0.05 m per column):
+    j_impact = 8.5 gives 0.05 · (8.5 − |j − 8.5|) = 0.05 · min(j, 17 − j): 0 at both rims,
+    0.40 m under the crest (j = 8, 9). j_impact = 2 gives 0.05 · (2 − |j − 2|): 0, 0.05,
+    0.10, 0.05, 0 for j = 0..4, then 0.05 m lower per column down to 0.05 · (2 − 15) =
+    −0.65 m at j = 17.
+    """
+    np.testing.assert_array_equal(row_of_cells(3), [0] * 11 + [1] * 10 + [2] * 11)
+    centred = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+    np.testing.assert_allclose(shape_heights(8.5, 0.2, 0.25), centred + centred[::-1], atol=1e-12)
+    off_centre = [0.0, 0.05, 0.1, 0.05, 0.0] + [-0.05 * k for k in range(1, 14)]
+    np.testing.assert_allclose(shape_heights(2.0, 0.2, 0.25), off_centre, atol=1e-12)
+
+
+def test_edge_metric_by_hand() -> None:
+    """Eq. 5.6 on partly seen rows, d = 0.2 m, tan θ = 0.25, j_impact = 8.5 (the shape
+    above: 0.05 · min(j, 17 − j)). Of 9 rows, row 0 holds cells 0-3 and row 4 cells 14-17
+    (centres (i + 0.5) · 9 / 32 are 0.98 at i = 3, 4.08 at i = 14, 4.92 at i = 17).
+
+    * row 1, flat at −0.5 m, all seen: mean ĥ = 0.05 · 2 · (0 + 1 + ... + 8) / 18 =
+      0.05 · 72 / 18 = 0.2, so h_edge = −0.5 − 0.2 = −0.7 (its mean metric is −0.5);
+    * row 4, columns 0-3 seen at −0.30, −0.25, −0.20, −0.15 (a flank rising 5 cm a
+      column from the rim): h − ĥ = −0.3 each, h_edge = −0.3 (mean metric −0.225);
+    * row 0, one cell seen, column 9 at 0.0: h_edge = 0.0 − 0.4 = −0.4.
+    """
+    h = np.full((NX, NY), np.nan)
+    h[4:7, :] = -0.5  # row 1: cells 4-6
+    h[14:18, :4] = [-0.3, -0.25, -0.2, -0.15]
+    h[2, 9] = 0.0
+    kw = {"impact_column": 8.5, "cell_width_m": 0.2, "tan_repose": 0.25}
+    edge = row_metrics(h, 9, "edge", **kw)
+    mean = row_metrics(h, 9, "mean", **kw)
+    np.testing.assert_allclose(edge[[0, 1, 4]], [-0.4, -0.7, -0.3], atol=1e-12)
+    np.testing.assert_allclose(mean[[0, 1, 4]], [0.0, -0.5, -0.225], atol=1e-12)
+    assert np.isnan(edge[[2, 3, 5, 6, 7, 8]]).all()
+
+
+def test_controller_edge_metric_by_hand() -> None:
+    """A 3.6 m wide cart (d = 0.2 m), tan θ = 0.25, grain flat at −0.5 m everywhere.
+    With the impact in column 2, ĥ_j = 0.05 · (2 − |j − 2|) sums to 0.05 · (0 + 1 + 2 + 1
+    + 0 + (−1 − 2 − ... − 13)) = 0.05 · (4 − 91) = −4.35 over 18 columns, so h_edge =
+    −0.5 + 4.35 / 18 = −0.258333 m; with no impact cell yet, the default centre column
+    8.5 gives mean ĥ = 0.2 and h_edge = −0.7 m."""
+    cart = CartSpec(length_m=8.5, width_m=3.6)
+    cfg = FillStrategyConfig(metric="edge", angle_of_repose_deg=math.degrees(math.atan(0.25)))
+    flat = np.full((NX, NY), -0.5)
+    told = FillController(cfg, cart).update(0.0, flat, True, 0.0, impact_cell=(16, 2))
+    np.testing.assert_allclose(told.row_heights_m, -0.5 + 4.35 / 18, atol=1e-12)
+    default = FillController(cfg, cart).update(0.0, flat, True, 0.0)
+    np.testing.assert_allclose(default.row_heights_m, -0.7, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("window_s", "lost_at_s", "expected_m"),
+    [
+        # window 2 s at t = 3 s keeps t = 1, 2, 3: rate (−0.6 + 0.9) / 2 = 0.15 m/s;
+        # at 5 s: −0.6 + 0.15 · 2 = −0.3
+        (2.0, 5.0, -0.3),
+        # window 5 s keeps all four: rate (−0.6 + 1.0) / 3 = 0.4 / 3 m/s; at 6 s: −0.6 + 0.4
+        (5.0, 6.0, -0.2),
+    ],
+)
+def test_eq_5_8_rate_by_hand(window_s: float, lost_at_s: float, expected_m: float) -> None:
+    """Row 4 reads −1.0, −0.9, −0.9, −0.6 m at t = 0, 1, 2, 3 s, then perception is lost.
+    Eq. 5.8 extrapolates from −0.6 m at the window's time-averaged rate (the last step's
+    0.3 m/s would give 0.0 m and +0.3 m)."""
+    c = controller(rate_window_s=window_s, perception_timeout_s=1e3)
+    for t_s, h_m in enumerate([-1.0, -0.9, -0.9, -0.6]):
+        heights = [-1.0] * 9
+        heights[4] = h_m
+        c.update(float(t_s), rows_grid(heights, 9), True, 0.0)
+    cmd = c.update(lost_at_s, None, False, 0.0)
+    assert cmd.extrapolated
+    assert cmd.row_heights_m[4] == pytest.approx(expected_m, abs=1e-12)
+    assert cmd.row_heights_m[3] == -1.0
 
 
 def test_row_length_gives_the_row_count() -> None:
@@ -83,10 +174,10 @@ def test_unseen_row_is_nan() -> None:
 def test_edge_metric_is_exact_on_a_cone_pile(
     j_impact: int, edge_m: float, repose_deg: float, seed: int
 ) -> None:
-    """h_j = h_edge + (j_imp − |j − j_imp|) d tan θ, partly unseen → Eq. 5.6 gives h_edge."""
+    """A heap whose near-rim column is at h_edge, partly unseen → Eq. 5.6 gives h_edge."""
     d = CART.width_m / NY
     tan = math.tan(math.radians(repose_deg))
-    h = np.repeat((edge_m + shape_heights(j_impact, d, tan))[None, :], NX, axis=0)
+    h = cone_heights(edge_m, j_impact, d, tan)
     rng = np.random.default_rng(seed)
     hide = rng.random(h.shape) < 0.5
     hide[:, j_impact] = False  # keep one cell per line
@@ -97,7 +188,7 @@ def test_edge_metric_is_exact_on_a_cone_pile(
 
 def test_edge_metric_through_the_controller_uses_impact_column() -> None:
     d = CART.width_m / NY
-    h = np.repeat((-0.4 + shape_heights(5, d, TAN23))[None, :], NX, axis=0)
+    h = cone_heights(-0.4, 5, d, TAN23)
     c = controller(metric="edge")
     cmd = c.update(0.0, h, True, 0.0, impact_cell=(16, 5))
     np.testing.assert_allclose(cmd.row_heights_m, -0.4, atol=1e-12)
@@ -116,6 +207,14 @@ def test_first_and_last_rows_always_full_and_eq_4_1(full: list[bool]) -> None:
     expected = list(full)
     expected[0] = expected[-1] = True
     assert list(cmd.rows_full) == expected
+
+
+@pytest.mark.parametrize("strategy", ["F2B", "B2F", "F2B2F", "M2B2F"])
+def test_empty_end_rows_are_never_chosen(strategy: str) -> None:
+    """The end rows 2 m below the target, the inner ones above it: the cart is full."""
+    heights = [-2.3] + [-0.2] * 7 + [-2.3]
+    cmd = controller(strategy=strategy).update(0.0, rows_grid(heights, 9), True, 0.0)
+    assert (cmd.row, cmd.reason, cmd.auger_on) == (None, "cart_full", False)
 
 
 def test_exactly_at_target_is_not_full() -> None:
@@ -241,13 +340,13 @@ def test_auger_off_after_perception_loss_unless_fused() -> None:
 def test_eq_5_8_extrapolation_is_exact_on_a_ramp(rate_mps: float, lost_s: float) -> None:
     c = controller(metric="edge", rate_window_s=5.0, perception_timeout_s=1e3)
     d = CART.width_m / NY
-    shape = shape_heights(8.5, d, TAN23)
+    shape = cone_heights(0.0, 8.5, d, TAN23)
     t_last = 0.0
     for k in range(40):  # 8 s ramp in row 4 at 5 Hz
         t_last = 0.2 * k
         edge = np.full(9, -1.0)
         edge[4] = -1.0 + rate_mps * t_last
-        h = rows_grid(list(edge), 9) + shape[None, :]
+        h = rows_grid(list(edge), 9) + shape
         c.update(t_last, h, True, 0.0)
     cmd = c.update(t_last + lost_s, None, False, 0.0)
     assert cmd.extrapolated

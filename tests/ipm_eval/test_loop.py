@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,16 @@ def test_ground_truth_fills_every_row_to_the_target_band_without_spilling(
     assert len(m["fill"]) == 11  # 6.6 m cart in 0.6 m rows
     for row in inner:
         assert target - BELOW_M <= row["edge_height_m"] <= target + ABOVE_M, (strategy, row)
+    # The end rows get only what runs off their neighbours' piles, no steeper than repose
+    # between the rows' centres: cells 0-2 and 3-5 (and 26-28, 29-31) of the 32, since cell
+    # i is in row floor((i + 0.5) · 11 / 32), so 3 cells of 6.6 / 32 m apart; plus one
+    # fill-model cell, the most the truth's resampling onto the IPM grid adds to a slope.
+    tan = math.tan(math.radians(s.grain.angle_of_repose_deg))
+    drop_m = (3 * s.cart.length_m / 32 + s.fill.cell_m) * tan
+    for end, neighbour in ((0, 1), (-1, -2)):
+        end_m = m["fill"][end]["edge_height_m"]
+        neighbour_m = m["fill"][neighbour]["edge_height_m"]
+        assert neighbour_m - drop_m <= end_m <= target + ABOVE_M, (strategy, end, m["fill"])
     assert m["spilled_bu"] == 0.0
     assert result.series["reason"][-1] == "cart_full"
     assert result.series["auger_on"][-1] == 0
