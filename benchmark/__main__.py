@@ -6,6 +6,11 @@ own options; every benchmark gets the common options ``--json``, ``--quick`` and
 ``--results PATH``. A benchmark never prints: it hands lines, its JSON figures and its
 ``RESULTS.md`` section to the :class:`Reporter`, the one place output leaves the package.
 Adding a benchmark is one module and one line in :data:`BENCHMARKS`.
+
+Every section :meth:`Reporter.write_results` writes ends with the machine yardstick
+(:mod:`benchmark.yardstick`, timed in the same run) and the section's provenance: the git
+commit and a digest of the source files the run executed (:mod:`benchmark.provenance`).
+``python -m benchmark stale`` lists the sections whose sources have changed since.
 """
 
 from __future__ import annotations
@@ -17,11 +22,13 @@ import json
 import math
 import os
 import platform
-import re
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
+
+from benchmark import provenance, yardstick
 
 #: Registered benchmarks: subcommand -> (module, one-line help).
 BENCHMARKS: dict[str, tuple[str, str]] = {
@@ -63,19 +70,29 @@ DEFAULT_RESULTS = Path("benchmark/RESULTS.md")
 RESULTS_HEADER = (
     "# Benchmark results\n\n"
     "Each section is written by `python -m benchmark NAME --results benchmark/RESULTS.md`;\n"
-    "edit the benchmark, not the numbers.\n"
+    "edit the benchmark, not the numbers. `python -m benchmark stale` lists the sections\n"
+    "measured on sources that have changed since.\n"
 )
 
 
 class Reporter:
     """Where benchmark output goes: human-readable lines and progress to ``out`` / ``err``,
     the figures as one JSON object on the last line of ``out`` in JSON mode, and a section
-    of a markdown results file."""
+    of a markdown results file. ``started_s``: when the run began (Unix time, s; default
+    now): a source file modified later is recorded as changed while the run went."""
 
-    def __init__(self, json_mode: bool, out: TextIO | None = None, err: TextIO | None = None):
+    def __init__(
+        self,
+        json_mode: bool,
+        out: TextIO | None = None,
+        err: TextIO | None = None,
+        started_s: float | None = None,
+    ):
         self.json_mode = json_mode
         self._out = sys.stdout if out is None else out
         self._err = sys.stderr if err is None else err
+        self._started_s = time.time() if started_s is None else started_s
+        self._written: dict[str, Any] = {}
 
     def line(self, text: str = "") -> None:
         """One line (or several, newline-separated) of the human-readable report."""
@@ -86,8 +103,11 @@ class Reporter:
         print(text, file=self._err, flush=True)
 
     def figures(self, payload: dict[str, Any]) -> None:
-        """In JSON mode, write ``payload`` as one JSON line; it must be the last output."""
+        """In JSON mode, write ``payload`` as one JSON line; it must be the last output.
+        After :meth:`write_results`, the line also holds the section's ``yardstick`` and
+        ``provenance``."""
         if self.json_mode:
+            payload = {**payload, **self._written}
             _check_finite(payload, "figures")
             self.line(json.dumps(payload, allow_nan=False, sort_keys=False))
 
@@ -128,37 +148,49 @@ class Reporter:
             **versions,
         }
 
-    def provenance(self, name: str, quick: bool) -> str:
+    def header(self, name: str, quick: bool) -> str:
         """The first line of a results section: the command that made it and the machine."""
         machine = ", ".join(f"{k} {v}" for k, v in self.machine().items())
         command = f"python -m benchmark {name}" + (" --quick" if quick else "")
         return f"`{command}` — {machine}"
 
     def write_results(self, args: argparse.Namespace, name: str, *parts: str) -> None:
-        """With ``--results``, write the ``## name`` section: the :meth:`provenance` line,
-        then ``parts``, paragraphs apart. Without it, nothing."""
-        if args.results is not None:
-            header = self.provenance(name, bool(args.quick))
-            self.write_section(Path(args.results), name, "\n\n".join((header, *parts)))
-
-    def write_section(self, path: Path, name: str, body: str) -> None:
-        """Replace the ``## name`` section of the markdown file ``path`` by ``body`` (the
-        text under the heading), leaving every other section as it was; append the section
-        when absent and create the file with :data:`RESULTS_HEADER` when missing."""
+        """With ``--results``, write the ``## name`` section: the :meth:`header` line,
+        ``parts``, the machine yardstick timed now and the provenance of the run (its
+        commit and the digest of the project files it imported), paragraphs apart. The
+        section replaces the file's ``## name`` section, leaving every other one as it
+        was; it is appended when absent, and the file is created with
+        :data:`RESULTS_HEADER` when missing. Without ``--results``, nothing."""
+        if args.results is None:
+            return
+        quick = bool(args.quick)
+        header = self.header(name, quick)
+        self.progress("timing the machine yardstick ...")
+        measured = yardstick.measure(yardstick.QUICK_REPEATS if quick else yardstick.REPEATS)
+        source = provenance.record(provenance.REPO_ROOT, sys.modules, self._started_s)
+        if source.changed_in_run:
+            self.progress(
+                f"changed while the run went: {', '.join(source.changed_in_run)}; the "
+                f"'## {name}' section will read as stale"
+            )
+        body = "\n\n".join(
+            (header, *parts, yardstick.describe(measured), source.summary(), source.comment())
+        )
+        path = Path(args.results)
         text = path.read_text(encoding="utf-8") if path.exists() else RESULTS_HEADER
         section = f"## {name}\n\n{body.strip()}\n"
-        heading = re.compile(rf"^## {re.escape(name)}[ \t]*$", re.MULTILINE)
-        found = heading.search(text)
-        if found is None:
-            text = text.rstrip("\n") + "\n\n" + section
-        else:
-            following = re.compile(r"^## ", re.MULTILINE).search(text, found.end())
-            end = len(text) if following is None else following.start()
-            rest = text[end:]
-            text = text[: found.start()] + section + ("\n" + rest if rest else "")
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
+        path.write_text(provenance.replace_section(text, name, section), encoding="utf-8")
         self.progress(f"wrote the '## {name}' section of {path}")
+        self._written = {
+            "yardstick": measured,
+            "provenance": {
+                "commit": source.commit,
+                "dirty": source.dirty,
+                "sha256": source.digest,
+                "files": sorted(source.files),
+            },
+        }
 
 
 def _cpu_model() -> str:
@@ -225,15 +257,62 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     sub.add_argument(
         "--results", type=Path, metavar="PATH", default=DEFAULT_RESULTS, help="results file"
     )
+    sub = commands.add_parser(
+        "stale",
+        help="list the results sections whose measured sources have changed since",
+        description="Read a results file and list, one line each, the sections whose "
+        "recorded source files now hash differently (naming the files) and the sections "
+        "that record no provenance. Imports nothing heavy; runs no benchmark.",
+        epilog="Exit status: 0 when every section's recorded files hash as they did when it "
+        "was measured (one line says so); 1 when any section is stale, records no "
+        "provenance, or the file has no sections; 2 on a usage error or a results file "
+        "that cannot be read.",
+    )
+    sub.add_argument(
+        "--results",
+        type=Path,
+        metavar="PATH",
+        default=provenance.REPO_ROOT / DEFAULT_RESULTS,
+        help="results file (default: this repository's benchmark/RESULTS.md)",
+    )
+    sub.add_argument(
+        "--root",
+        type=Path,
+        metavar="DIR",
+        default=provenance.REPO_ROOT,
+        help="the tree the recorded paths are relative to (default: this repository)",
+    )
     return parser
 
 
-def run_all(argv: Sequence[str], args: argparse.Namespace) -> int:
+def run_stale(args: argparse.Namespace, reporter: Reporter) -> int:
+    """``stale``: one line per section whose sources changed or that records none; exit
+    status as the subcommand's help says."""
+    try:
+        text = Path(args.results).read_text(encoding="utf-8")
+    except OSError as error:
+        reporter.progress(f"stale: cannot read the results file {args.results}: {error}")
+        return 2
+    count, findings = provenance.stale_sections(text, Path(args.root))
+    if count == 0:
+        reporter.line(f"{args.results}: no '## ' sections")
+        return 1
+    for finding in findings:
+        reporter.line(finding.line())
+    if not findings:
+        reporter.line(f"{args.results}: every section is current ({count} checked)")
+        return 0
+    reporter.progress(f"{len(findings)} of {count} sections of {args.results} are stale")
+    return 1
+
+
+def run_all(argv: Sequence[str], args: argparse.Namespace, started_s: float) -> int:
     """Every registered benchmark in turn with the common options of ``all``; a failing
-    one is reported and the others still run; the status is the worst."""
+    one is reported and the others still run; the status is the worst. ``started_s``:
+    when the run began (Unix time, s)."""
     import io
 
-    outer = Reporter(json_mode=args.json)
+    outer = Reporter(json_mode=args.json, started_s=started_s)
     figures: dict[str, Any] = {}
     worst = 0
     for name in BENCHMARKS:
@@ -241,7 +320,7 @@ def run_all(argv: Sequence[str], args: argparse.Namespace) -> int:
         sub_argv += ["--results", str(args.results), "--json"]
         sub_args = build_parser(sub_argv).parse_args(sub_argv)
         buffer = io.StringIO()
-        reporter = Reporter(json_mode=True, out=buffer)
+        reporter = Reporter(json_mode=True, out=buffer, started_s=started_s)
         status = int(sub_args._module.main(sub_args, reporter))
         lines = buffer.getvalue().splitlines()
         human, last = lines[:-1], lines[-1] if lines else "{}"
@@ -256,11 +335,14 @@ def run_all(argv: Sequence[str], args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default: the command line) and run the chosen benchmark; returns
     its exit status."""
+    started_s = time.time()  # before the chosen benchmark's module is imported
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
     if args.benchmark == "all":
-        return run_all(argv, args)
-    reporter = Reporter(json_mode=args.json)
+        return run_all(argv, args, started_s)
+    if args.benchmark == "stale":
+        return run_stale(args, Reporter(json_mode=False))
+    reporter = Reporter(json_mode=args.json, started_s=started_s)
     return int(args._module.main(args, reporter))
 
 

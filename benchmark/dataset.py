@@ -219,11 +219,22 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     for key, figure in names.items():
         figures[figure] = best[key]
         figures[f"cpu_share_{key}"] = share[key]
-    figures["scaling_efficiency"] = figures["fps_2_workers"] / (2.0 * figures["fps_1_worker"])
-    figures["ray_vs_local"] = figures["fps_2_ray"] / figures["fps_2_workers"]
-    figures["pool_vs_processes"] = figures["fps_2_workers"] / figures["fps_2_processes"]
+    figures.update(ratios(figures))
     figures["identical_bytes"] = len(digests) == 1
     return figures
+
+
+def ratios(fps: dict[str, float]) -> dict[str, float]:
+    """The ratios the benchmark reports from its frames/s figures (``fps_1_worker``,
+    ``fps_2_workers``, ``fps_2_ray``, ``fps_2_processes``): ``scaling_efficiency`` =
+    fps_2_workers / (2 · fps_1_worker) (1 = two workers make twice the frames of one),
+    ``ray_vs_local`` = fps_2_ray / fps_2_workers and ``pool_vs_processes`` =
+    fps_2_workers / fps_2_processes."""
+    return {
+        "scaling_efficiency": fps["fps_2_workers"] / (2.0 * fps["fps_1_worker"]),
+        "ray_vs_local": fps["fps_2_ray"] / fps["fps_2_workers"],
+        "pool_vs_processes": fps["fps_2_workers"] / fps["fps_2_processes"],
+    }
 
 
 def main(args: argparse.Namespace, reporter: Reporter) -> int:

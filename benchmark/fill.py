@@ -12,8 +12,9 @@ heightmap error on the 32 × 18 IPM grid against the finest setting: the speed/a
 trade a user picks from.
 
 Our model is timed warm: the numba kernel runs once before any timing, so compile (or
-cache load) time is not in the figures; it is the best of a few runs. The straightforward
-model runs once.
+cache load) time is not in the figures. Both models are timed the same way: the best of
+:data:`REPEATS` runs each, the two alternating so a change in the machine's load falls on
+both.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -43,7 +43,7 @@ KNOB_DTS_S = (0.05, 0.2, 1.0)
 #: The quick run: a short unload and two knob settings.
 QUICK_DURATION_S = 20.0
 QUICK_KNOBS = ((0.085, 0.2), (0.17, 1.0))
-#: Timed runs of our model; the best counts (the straightforward model runs once). A knob
+#: Timed runs of each model on the reference unload; the best of each counts. A knob
 #: setting is repeated only while its runs so far took less than the budget, s.
 REPEATS = 3
 KNOB_REPEAT_BUDGET_S = 3.0
@@ -198,11 +198,14 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
     warm_s = _warm_up(scenario)
 
     repeats = 1 if quick else REPEATS
-    note(f"fill: our model, {repeats} timed run(s) of {duration_s:g} s at dt {dt_s:g} s ...")
-    runs = [_unload(scenario, _PourTimer, cell_m, dt_s, duration_s) for _ in range(repeats)]
+    runs: list[_Run] = []
+    peer_runs: list[_Run] = []
+    for k in range(repeats):
+        note(f"fill: run {k + 1}/{repeats} of each model, {duration_s:g} s at dt {dt_s:g} s ...")
+        runs.append(_unload(scenario, _PourTimer, cell_m, dt_s, duration_s))
+        peer_runs.append(_unload(scenario, _TimedStraightforward, cell_m, dt_s, duration_s))
     ours = min(runs, key=lambda r: r.wall_s)
-    note("fill: straightforward model, one run ...")
-    peer = _unload(scenario, _TimedStraightforward, cell_m, dt_s, duration_s)
+    peer = min(peer_runs, key=lambda r: r.wall_s)
     dz = _interior(ours.model) - _interior(peer.model)
 
     knobs = QUICK_KNOBS if quick else tuple((c, d) for c in KNOB_CELLS_M for d in KNOB_DTS_S)
@@ -249,6 +252,7 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
         "cpu_s": ours.cpu_s,
         "realtime_factor": duration_s / ours.wall_s,
         "straightforward_wall_s": peer.wall_s,
+        "straightforward_wall_s_runs": [r.wall_s for r in peer_runs],
         "straightforward_cpu_s": peer.cpu_s,
         "straightforward_realtime_factor": duration_s / peer.wall_s,
         "speedup_vs_straightforward": peer.wall_s / ours.wall_s,
@@ -275,48 +279,70 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
 # -- reporting -----------------------------------------------------------------------------
 
 
+def met(value: float, target: float, at_least: bool) -> str:
+    """Whether ``value`` meets ``target`` (``at_least``: value ≥ target, else value ≤
+    target): ``yes``, or ``no`` with the shortfall in percent of the target (at least) or
+    the factor over it (at most)."""
+    if value >= target if at_least else value <= target:
+        return "yes"
+    if at_least:
+        return f"no: {100.0 * (1.0 - value / target):.0f} % short"
+    return f"no: {value / target:.1f}× over"
+
+
+_FIGURE_HEADERS = ("figure", "value", "target", "met")
+
+
 def _figure_rows(r: dict[str, Any]) -> list[list[str]]:
-    """(figure, value, target) rows of the headline table."""
+    """(figure, value, target, met) rows of the headline table."""
     return [
         [
             "wall (CPU) time, our model (warm, best of runs)",
             f"{r['wall_s']:.3f} s ({r['cpu_s']:.3f} s)",
+            "",
             "",
         ],
         [
             "real-time factor, our model",
             f"{r['realtime_factor']:.0f}×",
             f"≥ {TARGET_REALTIME_FACTOR:.0f}× (seed MATLAB: {SEED_REALTIME_FACTOR:.1f}×)",
+            met(r["realtime_factor"], TARGET_REALTIME_FACTOR, at_least=True),
         ],
         [
-            "wall (CPU) time, straightforward model",
+            "wall (CPU) time, straightforward model (best of runs)",
             f"{r['straightforward_wall_s']:.2f} s ({r['straightforward_cpu_s']:.2f} s)",
+            "",
             "",
         ],
         [
             "real-time factor, straightforward model",
             f"{r['straightforward_realtime_factor']:.1f}×",
             "",
+            "",
         ],
         [
             "speedup over straightforward, whole step, wall (CPU)",
             f"{r['speedup_vs_straightforward']:.1f}× ({r['speedup_vs_straightforward_cpu']:.1f}×)",
             f"≥ {TARGET_SPEEDUP:.0f}×",
+            met(r["speedup_vs_straightforward"], TARGET_SPEEDUP, at_least=True),
         ],
         [
             "speedup over straightforward, pour only (wall)",
             f"{r['pour_speedup_vs_straightforward']:.1f}×"
             f" ({r['pour_wall_s']:.3f} s vs {r['straightforward_pour_wall_s']:.2f} s)",
             "",
+            "",
         ],
         [
             "heightmap difference to straightforward, max abs Δz / MAE",
             f"{r['max_abs_dz_vs_straightforward_m']:.1e} m / {r['mae_vs_straightforward_m']:.1e} m",
             "",
+            "",
         ],
         [
             "spilled difference to straightforward",
             f"{r['spilled_diff_vs_straightforward_m3']:.1e} m³",
+            "",
             "",
         ],
         [
@@ -324,13 +350,33 @@ def _figure_rows(r: dict[str, Any]) -> list[list[str]]:
             f"{r['poured_m3'] / BUSHEL_M3:.1f} / {r['in_cart_m3'] / BUSHEL_M3:.1f}"
             f" / {r['spilled_bu']:.1f} bu",
             "",
+            "",
         ],
         [
             "mass balance: abs(poured − in cart − spilled) / poured",
             f"{r['volume_error_rel']:.1e}",
             f"≤ {TARGET_VOLUME_ERROR_REL:.0e}",
+            met(r["volume_error_rel"], TARGET_VOLUME_ERROR_REL, at_least=False),
         ],
     ]
+
+
+def _speedup_line(r: dict[str, Any]) -> str:
+    """The speed-up against its target, in words."""
+    speedup = r["speedup_vs_straightforward"]
+    verdict = met(speedup, TARGET_SPEEDUP, at_least=True)
+    outcome = "meets it" if verdict == "yes" else f"does not meet it ({verdict[4:]})"
+    return (
+        f"Speed-up over the straightforward model, whole step, wall: {speedup:.1f}× against "
+        f"the target ≥ {TARGET_SPEEDUP:g}×: {outcome}."
+    )
+
+
+def _runs_line(r: dict[str, Any]) -> str:
+    """Every timed run of both models, wall s."""
+    ours = " / ".join(f"{w:.3f}" for w in r["wall_s_runs"])
+    peer = " / ".join(f"{w:.2f}" for w in r["straightforward_wall_s_runs"])
+    return f"Runs, wall s: our model {ours}; straightforward model {peer}."
 
 
 def _knob_rows(r: dict[str, Any]) -> list[list[str]]:
@@ -393,7 +439,9 @@ def report_text(r: dict[str, Any], reporter: Reporter) -> str:
             "not counted)",
             _load_line(r),
             "",
-            reporter.table(("figure", "value", "target"), _figure_rows(r)),
+            reporter.table(_FIGURE_HEADERS, _figure_rows(r)),
+            _speedup_line(r),
+            _runs_line(r),
             "",
             f"knobs, error against cell {100 * ref['cell_m']:g} cm / dt {ref['dt_s']:g} s "
             "on the 32 × 18 IPM grid at the end of the unload:",
@@ -402,27 +450,27 @@ def report_text(r: dict[str, Any], reporter: Reporter) -> str:
     )
 
 
-def report_markdown(
-    r: dict[str, Any], machine: dict[str, Any], command: str, reporter: Reporter
-) -> str:
-    """The body of the ``## fill`` section of RESULTS.md."""
+def report_markdown(r: dict[str, Any], reporter: Reporter) -> str:
+    """The body of the ``## fill`` section of RESULTS.md (under the header line that names
+    the command and the machine)."""
     ref = r["knob_reference"]
     return "\n".join(
         [
-            f"Measured {machine['date_utc']} on {machine['cpu']}, {machine['cores']} cores; "
-            f"Python {machine['python']}, numpy {machine['numpy']}, numba {machine['numba']}.",
-            f"Command: `{command}`.",
             _load_line(r),
             "",
             f"Reference unload (seed 3.1.3): {_unload_line(r)}. Our model is timed warm "
-            "(the numba kernel runs once first; compile time excluded), best of "
-            f"{len(r['wall_s_runs'])}; the straightforward model "
-            "(`benchmark/fill_reference.py`: the same algorithm in plain Python, region "
-            "grown with a deque, frontier in a heap, Δh by bisection) runs once on the "
-            "same unload. The seed's MATLAB ran it at "
+            "(the numba kernel runs once first; compile time excluded); the straightforward "
+            "model (`benchmark/fill_reference.py`: the same algorithm in plain Python and "
+            "numpy, region grown with a deque, frontier in a heap, each cone's heights over "
+            "the grid in one numpy expression, Δh by bisection) runs the same unload. Each "
+            f"model ran {len(r['wall_s_runs'])} time(s), the two alternating; the figures are "
+            "each model's best run. The seed's MATLAB ran it at "
             f"{SEED_REALTIME_FACTOR:.1f}× real time on an Intel Core i7-8700.",
             "",
-            reporter.table(("figure", "value", "target"), _figure_rows(r)),
+            reporter.table(_FIGURE_HEADERS, _figure_rows(r)),
+            "",
+            _speedup_line(r),
+            _runs_line(r),
             "",
             "### Knobs: cell size × time step",
             "",
@@ -445,12 +493,6 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     """Run the benchmark and report it (text, then the JSON line; RESULTS.md section)."""
     figures = run(quick=args.quick, progress=reporter.progress)
     reporter.line(report_text(figures, reporter))
-    machine = reporter.machine()
-    if args.results is not None:
-        command = "python -m benchmark fill" + (" --quick" if args.quick else "")
-        command += f" --results {args.results}"
-        reporter.write_section(
-            Path(args.results), "fill", report_markdown(figures, machine, command, reporter)
-        )
-    reporter.figures({**figures, "machine": machine})
+    reporter.write_results(args, "fill", report_markdown(figures, reporter))
+    reporter.figures({**figures, "machine": reporter.machine()})
     return 0

@@ -4,9 +4,9 @@
 (:func:`scenes.fill_kernel.pour_kernel`) replaced by plain Python and numpy written from
 the algorithm the kernel documents: the flowing region is grown with a
 :class:`collections.deque`, its frontier is a :mod:`heapq` of edges by the offset at
-which they open, and the offset Δh of Eq. 3.7 is found by bisection. It is the peer the
-benchmark measures the kernel's speed against and the reference the tests hold the
-kernel's answers to.
+which they open, each cone's heights over the whole grid are one numpy expression, and
+the offset Δh of Eq. 3.7 is found by bisection. It is the peer the benchmark measures
+the kernel's speed against and the reference the tests hold the kernel's answers to.
 
 The algorithm, for a tended cone c (Eq. 3.3: slope tan α, an elliptical back half of
 slope tan(λα) facing the stream) and an offset x, where a region cell of surface h holds
@@ -69,11 +69,12 @@ class StraightforwardFillModel(GrainFillModel):
                 first_offset = offset
             gain = offset - thresholds
             wet = gain > 0.0
-            for c, g in zip(cells[wet].tolist(), gain[wet].tolist(), strict=True):
+            wet_cells, wet_gain = cells[wet], gain[wet]
+            for c, g in zip(wet_cells.tolist(), wet_gain.tolist(), strict=True):
                 gained[c] = gained.get(c, 0.0) + g
-                if inside[c]:
-                    flat[c] += g
-            remaining -= float(np.sum(gain[wet]))
+            into_cart = inside[wet_cells]  # a cone's region holds each cell once
+            flat[wet_cells[into_cart]] += wet_gain[into_cart]
+            remaining -= float(np.sum(wet_gain))
             if ridge is None or remaining <= 0.0:
                 break
             i, j = divmod(ridge, self._full_shape[1])
@@ -95,6 +96,7 @@ class StraightforwardFillModel(GrainFillModel):
         inside = self._interior_flat.tolist()
         level = flat.tolist()
         h0 = level[apex_cell]
+        cone = self._cone_heights(apex_xy, h0).tolist()
         in_region = [False] * len(level)
         region: list[int] = []
         thresholds: list[float] = []
@@ -108,7 +110,7 @@ class StraightforwardFillModel(GrainFillModel):
             pending = deque([start])
             while pending:
                 p = pending.pop()  # depth-first: the order edges are found breaks ties
-                cone_p = self._cone_height(p, apex_xy, h0)
+                cone_p = cone[p]
                 region.append(p)
                 thresholds.append(level[p] - cone_p)
                 i, j = divmod(p, nyf)
@@ -145,21 +147,22 @@ class StraightforwardFillModel(GrainFillModel):
                 region, thresholds = region[:n_before], thresholds[:n_before]
                 return opens, np.array(region), np.array(thresholds), q
 
-    def _cone_height(self, cell: int, apex_xy: tuple[float, float], h0: float) -> float:
-        """Tended cone at the centre of flat ``cell``, m: apex ``h0`` at ``apex_xy``; in
-        front (and beside) the drop is tan α · r, behind it (displacement along the
-        stream) the elliptical back sqrt((tan α · across)² + (tan(λα) · along)²)."""
-        i, j = divmod(cell, self._full_shape[1])
-        dx = self._x0 + i * self.cell_m - apex_xy[0]
-        dy = self._y0 + j * self.cell_m - apex_xy[1]
+    def _cone_heights(self, apex_xy: tuple[float, float], h0: float) -> np.ndarray:
+        """Tended cone at the centre of every cell of the full grid, (NX·NY,) float64 m,
+        flat order: apex ``h0`` at ``apex_xy``; in front (and beside) the drop is
+        tan α · r, behind it (displacement along the stream) the elliptical back
+        sqrt((tan α · across)² + (tan(λα) · along)²)."""
+        nxf, nyf = self._full_shape
+        xs = self._x0 + np.arange(nxf) * self.cell_m
+        ys = self._y0 + np.arange(nyf) * self.cell_m
+        dx = (xs - apex_xy[0])[:, None]
+        dy = (ys - apex_xy[1])[None, :]
         ux, uy = self._stream_dir
         along = dx * ux + dy * uy
-        if along > 0.0:
-            across = -dx * uy + dy * ux
-            a = self._tan_front * across
-            b = self._tan_back * along
-            return h0 - math.sqrt(a * a + b * b)
-        return h0 - self._tan_front * math.sqrt(dx * dx + dy * dy)
+        across = -dx * uy + dy * ux
+        back = np.sqrt((self._tan_front * across) ** 2 + (self._tan_back * along) ** 2)
+        front = self._tan_front * np.sqrt(dx * dx + dy * dy)
+        return (h0 - np.where(along > 0.0, back, front)).ravel()
 
 
 def _held(threshold_m: np.ndarray, offset_m: float) -> float:

@@ -8,17 +8,21 @@ resolution, SGBM mode (SGBM, SGBM_3WAY, HH4), numDisparities (32, 64, 128 at 128
 scaled with the width to the nearest multiple of 16) and block size (3, 5, 7):
 
 * ms per frame of the whole extractor (:meth:`StereoIPM.process`, RGB pair in, message
-  out) and of the raw ``StereoSGBM.compute`` on the same grey pair alone, each the best of
-  a few runs, averaged over the frames;
+  out); of the raw ``StereoSGBM.compute`` alone on the grey pair cut to the window the
+  extractor runs SGBM on (:meth:`StereoIPM.window`: the same pixels, like for like); and
+  of the raw compute on the whole grey pair. Each is the best of a few runs (the three
+  alternating), averaged over the frames;
 * MAE over the seen cells and coverage (:func:`heightmap_errors` against the true
   rim-relative 5 cm heightmap), averaged over the frames.
 
 The Pareto front is over (ms, MAE), both minimised, among the settings whose mean coverage
 is at least :data:`MIN_COVERAGE` (the IPM issue's coverage target: a setting that sees too
 little is not a candidate however fast it is). The default is ``SGBMConfig()`` at
-1280×720; ``overhead_vs_raw_sgbm`` is its extractor ms over its raw compute ms (target
-<= :data:`TARGET_OVERHEAD`). A plot ``ipm_pareto.png`` goes next to the results file, or
-into ``--plot-dir`` (default ``out/benchmark``).
+1280×720; ``overhead_vs_raw_sgbm_window`` is its extractor ms over the raw compute on its
+window (target <= :data:`TARGET_OVERHEAD`: what the extractor adds to the matching it
+cannot avoid), ``overhead_vs_raw_sgbm`` over the raw compute on the whole pair (no target:
+below 1 it is what matching only the window saves). A plot ``ipm_pareto.png`` goes next to
+the results file, or into ``--plot-dir`` (default ``out/benchmark``).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import dataclasses
 import math
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -55,7 +60,8 @@ REPEATS = 5
 QUICK_REPEATS = 1
 #: Least mean coverage of a setting to be a Pareto candidate (the IPM issue's target).
 MIN_COVERAGE = 0.6
-#: Target: the extractor's total time over the raw ``StereoSGBM.compute`` time.
+#: Target: the extractor's total time over the raw ``StereoSGBM.compute`` time on the same
+#: window of the pair (like for like).
 TARGET_OVERHEAD = 1.25
 #: Unload times of the frame set, s: a pile on the bare floor, and the cart heaped above
 #: its rim near the camera (the nearest grain, so the largest disparities).
@@ -152,47 +158,65 @@ def _frames(worlds: list[tuple[str, Any, Any]], size: tuple[int, int]) -> list[F
     return frames
 
 
-def _best_ms_pair(a: Any, b: Any, repeats: int) -> tuple[float, float]:
-    """Best ms of ``a`` and of ``b`` over ``repeats`` runs each, after one warm-up run of
-    each; the runs alternate, so a change in the machine's load hits both alike."""
-    a()
-    b()
-    best_a = best_b = math.inf
+def best_ms(calls: Sequence[Callable[[], Any]], repeats: int) -> list[float]:
+    """Best ms of each of ``calls`` over ``repeats`` runs, after one warm-up run of each;
+    the runs alternate, so a change in the machine's load hits all of them alike."""
+    for call in calls:
+        call()
+    best = [math.inf] * len(calls)
     for _ in range(repeats):
-        start = time.perf_counter()
-        a()
-        best_a = min(best_a, time.perf_counter() - start)
-        start = time.perf_counter()
-        b()
-        best_b = min(best_b, time.perf_counter() - start)
-    return 1000.0 * best_a, 1000.0 * best_b
+        for k, call in enumerate(calls):
+            start = time.perf_counter()
+            call()
+            best[k] = min(best[k], time.perf_counter() - start)
+    return [1000.0 * b for b in best]
 
 
 def _measure(frames: list[Frame], config: Any, repeats: int) -> dict[str, Any]:
-    """Mean over the frames of: best extractor ms, best raw compute ms, MAE, coverage."""
+    """Mean over the frames of: best extractor ms, best raw compute ms on the extractor's
+    SGBM window and on the whole pair, the window's share of the image, MAE, coverage."""
     from ipm_eval.metrics import heightmap_errors
     from ipm_eval.stereo_ipm import StereoIPM
 
     ipm = StereoIPM(config)
-    matcher = config.matcher()
-    ms, raw, mae, cov = [], [], [], []
+    # One matcher per input size, as the extractor keeps its own: plain SGBM keeps a work
+    # buffer between calls and reallocates it whenever the size changes.
+    window_matcher, whole_matcher = config.new_matcher(), config.new_matcher()
+    ms, raw_window, raw, share, mae, cov = [], [], [], [], [], []
     for f in frames:
+        window = ipm.window(f.rig, f.world.T_world_cart, f.world.cart)
+        if window is None:
+            raise RuntimeError(
+                f"frame {f.name!r}: the cart opening is out of view, so the extractor runs "
+                "no SGBM to compare with; every frame of the set must see the cart"
+            )
+        left_window = np.ascontiguousarray(f.left_grey[window])
+        right_window = np.ascontiguousarray(f.right_grey[window])
 
         def extract(f: Frame = f) -> Any:
             return ipm.process(f.left, f.right, f.rig, f.world.T_world_cart, f.world.cart, 0.0)
 
-        def compute(f: Frame = f) -> Any:
-            return matcher.compute(f.left_grey, f.right_grey)
+        def compute_window(left: np.ndarray = left_window, right: np.ndarray = right_window) -> Any:
+            return window_matcher.compute(left, right)
 
-        t_extract, t_raw = _best_ms_pair(extract, compute, repeats)
+        def compute(f: Frame = f) -> Any:
+            return whole_matcher.compute(f.left_grey, f.right_grey)
+
+        t_extract, t_window, t_raw = best_ms((extract, compute_window, compute), repeats)
         ms.append(t_extract)
+        raw_window.append(t_window)
         raw.append(t_raw)
+        share.append(left_window.size / f.left_grey.size)
         err = heightmap_errors(extract().heights_m, f.truth)
         mae.append(err.mae_m)
         cov.append(err.coverage)
     maes = [m for m in mae if math.isfinite(m)]
     return {
         "ms": float(np.mean(ms)),
+        "ms_raw_sgbm_window": float(np.mean(raw_window)),
+        "overhead_vs_raw_sgbm_window": float(np.mean(ms) / np.mean(raw_window)),
+        "window_share": float(np.mean(share)),
+        "window_share_per_frame": share,
         "ms_raw_sgbm": float(np.mean(raw)),
         "overhead_vs_raw_sgbm": float(np.mean(ms) / np.mean(raw)),
         # NaN (no cell seen on some frame) is reported as None: not a candidate.
@@ -269,8 +293,9 @@ def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
                 rows.append(row)
                 mae = "-" if row["mae_m"] is None else f"{100 * row['mae_m']:.2f} cm"
                 reporter.progress(
-                    f"  {mode} nd={nd} bs={bs}: {row['ms']:.1f} ms "
-                    f"(raw {row['ms_raw_sgbm']:.1f}), MAE {mae}, coverage {row['coverage']:.2f}"
+                    f"  {mode} nd={nd} bs={bs}: {row['ms']:.1f} ms (raw on the window "
+                    f"{row['ms_raw_sgbm_window']:.1f}, whole {row['ms_raw_sgbm']:.1f}), "
+                    f"MAE {mae}, coverage {row['coverage']:.2f}"
                 )
     front = pareto_front(rows, MIN_COVERAGE)
     front_keys = {_key(r) for r in front}
@@ -279,8 +304,9 @@ def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
     default = dict(next(r for r in rows if _key(r) == default_key))
     return {
         "default": default,
+        "overhead_vs_raw_sgbm_window": default["overhead_vs_raw_sgbm_window"],
+        "target_overhead_vs_raw_sgbm_window": TARGET_OVERHEAD,
         "overhead_vs_raw_sgbm": default["overhead_vs_raw_sgbm"],
-        "target_overhead_vs_raw_sgbm": TARGET_OVERHEAD,
         "default_on_pareto": default["on_pareto"],
         "min_coverage": MIN_COVERAGE,
         "pareto": [
@@ -349,8 +375,11 @@ def _fmt_row(r: dict[str, Any]) -> list[str]:
         str(r["num_disparities"]),
         str(r["block_size"]),
         f"{r['ms']:.1f}",
+        f"{r['ms_raw_sgbm_window']:.1f}",
+        f"{r['overhead_vs_raw_sgbm_window']:.2f}",
         f"{r['ms_raw_sgbm']:.1f}",
         f"{r['overhead_vs_raw_sgbm']:.2f}",
+        f"{100 * r['window_share']:.0f}",
         mae,
         f"{r['coverage']:.2f}",
         "yes" if r.get("on_pareto") else "",
@@ -363,8 +392,11 @@ HEADERS = (
     "nd",
     "bs",
     "extractor ms",
-    "raw SGBM ms",
-    "ratio",
+    "raw SGBM window ms",
+    "ratio window",
+    "raw SGBM whole ms",
+    "ratio whole",
+    "window %",
     "MAE cm",
     "coverage",
     "Pareto",
@@ -391,8 +423,13 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"default (SGBMConfig() at {d['resolution']}: {d['mode']}, nd {d['num_disparities']}, "
         f"bs {d['block_size']}): {d['ms']:.1f} ms, MAE {d_mae}, coverage {d['coverage']:.2f}; "
         f"on the Pareto front: {'yes' if d['on_pareto'] else 'no'}\n"
-        f"overhead vs raw StereoSGBM.compute: {figures['overhead_vs_raw_sgbm']:.2f} "
-        f"(target <= {TARGET_OVERHEAD:g})"
+        "overhead, like for like (extractor / raw StereoSGBM.compute on the window the "
+        f"extractor matches, {100 * d['window_share']:.0f} % of the frame): "
+        f"{figures['overhead_vs_raw_sgbm_window']:.2f} (target <= {TARGET_OVERHEAD:g}: "
+        f"{'met' if figures['overhead_vs_raw_sgbm_window'] <= TARGET_OVERHEAD else 'NOT met'})\n"
+        "against raw StereoSGBM.compute on the whole frame: "
+        f"{figures['overhead_vs_raw_sgbm']:.2f} (no target; below 1 is what matching only "
+        "the window saves)"
     )
     reporter.line(table)
     reporter.line()
@@ -404,9 +441,14 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"Frames: {', '.join(figures['frames'])} (default scenario's IPM stereo rig, "
         f"130°, 0.20 m, images formed with seed 0); OpenCV {figures['opencv']}, "
         f"{figures['opencv_threads']} threads. ms: best of {figures['repeats']} runs, "
-        "mean over the frames; extractor = `StereoIPM.process` (RGB pair in), raw = "
-        "`StereoSGBM.compute` on the grey pair; nd scaled with the width (32/64/128 at "
-        f"1280 px). MAE over seen cells and coverage against the true 5 cm heightmap, "
+        "mean over the frames; extractor = `StereoIPM.process` (RGB pair in); raw SGBM "
+        "window = `StereoSGBM.compute` alone on the grey pair cut to the window the "
+        "extractor runs SGBM on (`StereoIPM.window`: the cart opening's bounding box grown "
+        "by the padding and the search range), ratio window = extractor / that, the "
+        f"like-for-like figure the target (<= {TARGET_OVERHEAD:g}) applies to; raw SGBM "
+        "whole = the compute on the whole grey pair, ratio whole = extractor / that; "
+        "window % = the window's share of the frame. nd scaled with the width (32/64/128 "
+        "at 1280 px). MAE over seen cells and coverage against the true 5 cm heightmap, "
         f"mean over the frames. Pareto over (ms, MAE) among coverage >= {MIN_COVERAGE:g}."
         f" Plot: `{plot_path.name}`."
     )

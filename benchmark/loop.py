@@ -1,26 +1,29 @@
 """``python -m benchmark loop``: real-time factor of the closed loop.
 
 Scenario A (half-full Brandt 1020XR, back to front, day) with ``stereo+fusion`` at
-1280 × 720 — every tick renders the IPM stereo pair, forms both images, runs the
-reference IPM, fusion, the model-only predictor, the controller and the plant — and with
+1280 × 720 — every tick renders the IPM stereo pair, forms both images with the shot
+noise the scenario's camera asks for (``hybrid`` in ``scenario_a``: exact Poisson in the
+dark, Gaussian elsewhere; read from the scenario and reported), runs the reference IPM,
+fusion, the model-only predictor, the controller and the plant — and with
 ``ground_truth`` (nothing rendered). Each run's wall time is split by stage
 (``metrics.stage_wall_s``). The stereo run is made twice and the ground-truth one five
-times; the best run is the figure and every run is reported. Peer: the seed's fusion
-alone ran at about 15× real time in MATLAB (Table 6.2); the ground-truth loop runs
-fusion's predictor, the controller and the plant. Targets: ``rtf_stereo_fusion_720p``
->= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
+times; the best run is the figure, reported with the median of the runs and every run.
+Peer: the seed's fusion alone ran at about 15× real time in MATLAB (Table 6.2); the
+ground-truth loop runs fusion's predictor, the controller and the plant. Targets:
+``rtf_stereo_fusion_720p`` >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
 
 Peers, each the same run (the same result, :func:`ipm_eval.loop.run_loop`) over the
 first :data:`PEER_DURATION_S` s, in the same process, :data:`PEER_ROUNDS` interleaved
-rounds, the best of each: the default, every pixel formed (``full_frames``), every tick
-sensed after the last one's control (``sense_ahead`` off), and both — what the IPM's
-window and sensing ahead each buy.
+rounds, the best (and the median) of each: the default, every pixel formed
+(``full_frames``), every tick sensed after the last one's control (``sense_ahead`` off),
+and both — what the IPM's window and sensing ahead each buy.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import statistics
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -56,6 +59,7 @@ def run(quick: bool) -> dict[str, Any]:
     s = load_scenario(SCENARIO)
     cam = s.camera(s.perception.camera)
     assert (cam.width_px, cam.height_px) == (1280, 720)
+    shot_noise = cam.imaging.noise.shot_noise if cam.imaging.noise.enabled else "off"
     run_loop(dataclasses.replace(s, duration_s=1.0), "ground_truth")  # warm the compiled code
     gt = [run_loop(s, "ground_truth").metrics for _ in range(1 if quick else GROUND_TRUTH_REPEATS)]
     best_gt = max(gt, key=lambda m: m["realtime_factor"])
@@ -70,24 +74,31 @@ def run(quick: bool) -> dict[str, Any]:
     peer_s = dataclasses.replace(
         s, duration_s=QUICK_STEREO_DURATION_S if quick else PEER_DURATION_S
     )
-    peers = dict.fromkeys(PEERS, 0.0)
+    peer_runs: dict[str, list[float]] = {name: [] for name in PEERS}
     for _ in range(1 if quick else PEER_ROUNDS):
         for name, (full, ahead) in PEERS.items():
             run = run_loop(peer_s, "stereo+fusion", full_frames=full, sense_ahead=ahead)
-            peers[name] = max(peers[name], run.metrics["realtime_factor"])
+            peer_runs[name].append(run.metrics["realtime_factor"])
+    stereo_runs = [m["realtime_factor"] for m in runs]
+    gt_runs = [m["realtime_factor"] for m in gt]
     return {
         "scenario": SCENARIO,
+        "shot_noise": shot_noise,
         "rtf_stereo_fusion_720p": stereo["realtime_factor"],
         "rtf_ground_truth": best_gt["realtime_factor"],
-        "rtf_stereo_fusion_720p_runs": [m["realtime_factor"] for m in runs],
-        "rtf_ground_truth_runs": [m["realtime_factor"] for m in gt],
+        "rtf_stereo_fusion_720p_median": statistics.median(stereo_runs),
+        "rtf_ground_truth_median": statistics.median(gt_runs),
+        "rtf_stereo_fusion_720p_runs": stereo_runs,
+        "rtf_ground_truth_runs": gt_runs,
         "stereo_duration_s": duration,
         "stereo_wall_s": stereo["wall_s"],
         "stereo_ms_per_tick": per_tick_ms,
         "stereo_ticks_sensed_ahead": stereo["ticks_sensed_ahead"],
         "stereo_ticks": ticks,
         "peer_duration_s": peer_s.duration_s,
-        "rtf_peers": peers,
+        "rtf_peers": {name: max(v) for name, v in peer_runs.items()},
+        "rtf_peers_median": {name: statistics.median(v) for name, v in peer_runs.items()},
+        "rtf_peers_runs": peer_runs,
         "ground_truth_wall_s": best_gt["wall_s"],
         "target_rtf_stereo_fusion_720p": TARGET_RTF_STEREO,
         "target_rtf_ground_truth": TARGET_RTF_GROUND_TRUTH,
@@ -98,33 +109,54 @@ def run(quick: bool) -> dict[str, Any]:
 def main(args: argparse.Namespace, reporter: Reporter) -> int:
     figures = run(args.quick)
     ms = figures["stereo_ms_per_tick"]
+    shot = figures["shot_noise"]
     lines = [
-        f"{SCENARIO}, stereo+fusion at 1280x720: real-time factor "
+        f"{SCENARIO}, stereo+fusion at 1280x720, {shot} shot noise: real-time factor "
         f"{figures['rtf_stereo_fusion_720p']:.2f} (target >= {TARGET_RTF_STEREO:g}) over "
         f"{figures['stereo_duration_s']:g} s simulated in {figures['stereo_wall_s']:.1f} s "
-        f"(best of runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])})",
+        f"(best of runs at {_factors(figures['rtf_stereo_fusion_720p_runs'])}; median "
+        f"{figures['rtf_stereo_fusion_720p_median']:.2f})",
         "  per tick: " + ", ".join(f"{k} {v:.0f} ms" for k, v in ms.items()),
-        f"{SCENARIO}, ground_truth: real-time factor {figures['rtf_ground_truth']:.0f} "
+        f"{SCENARIO}, ground_truth: real-time factor {figures['rtf_ground_truth']:.0f}, "
+        f"median {figures['rtf_ground_truth_median']:.0f} "
         f"(target >= {TARGET_RTF_GROUND_TRUTH:g}; the seed's fusion alone: about 15 in MATLAB)",
     ]
     for line in lines:
         reporter.line(line)
     rows = [
         [
-            "stereo+fusion, 1280x720",
+            f"stereo+fusion, 1280x720, {shot} shot noise",
             f"{figures['rtf_stereo_fusion_720p']:.2f}",
+            f"{figures['rtf_stereo_fusion_720p_median']:.2f}",
+            str(len(figures["rtf_stereo_fusion_720p_runs"])),
             f"{TARGET_RTF_STEREO:g}",
         ],
-        ["ground_truth", f"{figures['rtf_ground_truth']:.0f}", f"{TARGET_RTF_GROUND_TRUTH:g}"],
+        [
+            "ground_truth",
+            f"{figures['rtf_ground_truth']:.0f}",
+            f"{figures['rtf_ground_truth_median']:.0f}",
+            str(len(figures["rtf_ground_truth_runs"])),
+            f"{TARGET_RTF_GROUND_TRUTH:g}",
+        ],
     ]
-    table = reporter.table(["perception", "real-time factor", "target"], rows)
-    peers = figures["rtf_peers"]
+    table = reporter.table(
+        ["perception", "real-time factor, best run", "median of runs", "runs", "target"], rows
+    )
+    peers, medians = figures["rtf_peers"], figures["rtf_peers_median"]
     peer_rows = [
-        [name.replace("_", " "), f"{rtf:.2f}", f"{peers['default'] / rtf:.2f}"]
+        [
+            name.replace("_", " "),
+            f"{rtf:.2f}",
+            f"{medians[name]:.2f}",
+            f"{peers['default'] / rtf:.2f}",
+        ]
         for name, rtf in peers.items()
     ]
-    peer_header = f"stereo+fusion over the first {figures['peer_duration_s']:g} s"
-    peer_table = reporter.table([peer_header, "real-time factor", "default's speed-up"], peer_rows)
+    peer_header = f"stereo+fusion ({shot}) over the first {figures['peer_duration_s']:g} s"
+    peer_table = reporter.table(
+        [peer_header, "real-time factor, best run", "median of runs", "default's speed-up (best)"],
+        peer_rows,
+    )
     reporter.line(
         "peers over the first {:g} s: ".format(figures["peer_duration_s"])
         + ", ".join(f"{name} {rtf:.2f}" for name, rtf in peers.items())
@@ -138,7 +170,8 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"the full {SCENARIO}, runs at {_factors(figures['rtf_ground_truth_runs'])}. "
         f"{figures['stereo_ticks_sensed_ahead']} of {figures['stereo_ticks'] - 1} ticks were "
         "sensed while the tick before was perceived and controlled (the others again after "
-        "the control changed). The figure is the best run: the machine is shared."
+        "the control changed). The figure is the best run (the machine is shared), the "
+        f"median next to it; images formed with `{shot}` shot noise (the scenario's camera)."
     )
     reporter.write_results(args, "loop", table, note, peer_table)
     reporter.figures(figures)

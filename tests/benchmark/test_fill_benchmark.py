@@ -1,7 +1,7 @@
 """``python -m benchmark fill``: the quick run yields its figures, in-process and as a CLI.
 
 These tests check the figures exist, are finite and that the mass balance holds; they never
-assert a speed (a slow machine is not a failure: STYLE.md, benchmarks measure).
+assert a speed (a slow machine is not a failure: benchmarks measure, tests assert).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from benchmark import fill
+from benchmark.fill import met
 
 REPO = Path(__file__).resolve().parents[2]
 KEYS = ("realtime_factor", "speedup_vs_straightforward", "volume_error_rel")
@@ -36,9 +37,20 @@ def check_figures(figures: dict) -> None:
         assert row["volume_error_rel"] <= 1e-6
 
 
+def test_met_names_the_shortfall():
+    assert met(20.0, 20.0, at_least=True) == "yes"
+    assert met(17.0, 20.0, at_least=True) == "no: 15 % short"
+    assert met(1e-7, 1e-6, at_least=False) == "yes"
+    assert met(3e-6, 1e-6, at_least=False) == "no: 3.0× over"
+
+
 def test_quick_run_figures():
     figures = fill.run(quick=True)
     check_figures(figures)
+    # Both models are timed the same way: the same number of runs, the best of each.
+    assert len(figures["straightforward_wall_s_runs"]) == len(figures["wall_s_runs"])
+    assert figures["straightforward_wall_s"] == min(figures["straightforward_wall_s_runs"])
+    assert figures["wall_s"] == min(figures["wall_s_runs"])
     assert figures["quick"] is True
     assert figures["poured_m3"] > 0.0
     ref = figures["knob_reference"]
@@ -72,3 +84,5 @@ def test_cli_quick_json_and_results_section(tmp_path):
     assert "## render\n\nkept\n" in text
     assert text.count("## fill") == 1
     assert "real-time factor" in text
+    assert "Yardstick (this run" in text
+    assert "<!-- provenance commit=" in text

@@ -290,9 +290,7 @@ def test_random_pours_agree(pours, repose_deg, back_lambda, hopper, depth_m):
 @settings(max_examples=40, deadline=None, database=None)
 @given(
     # Levels that float32 (the heightmap's dtype) holds exactly, so ties stay ties.
-    surface=hnp.arrays(
-        np.float32, (20, 10), elements=st.sampled_from([0.0, 0.0625, 0.125, 0.25])
-    ),
+    surface=hnp.arrays(np.float32, (20, 10), elements=st.sampled_from([0.0, 0.0625, 0.125, 0.25])),
     pours=st.lists(
         st.tuples(st.floats(-0.99, 0.99), st.floats(-0.49, 0.49), st.floats(1e-5, 0.01)),
         min_size=1,

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmark.ipm import pareto_front, scaled_disparities
+from benchmark.ipm import TARGET_OVERHEAD, best_ms, pareto_front, scaled_disparities
 
 
 def _row(ms: float, mae: float | None, coverage: float = 0.8, name: str = "") -> dict:
@@ -43,6 +43,14 @@ def test_num_disparities_scale_with_the_width_to_multiples_of_16() -> None:
     assert [scaled_disparities(n, 640) for n in (32, 64, 128)] == [16, 32, 64]
 
 
+def test_best_ms_warms_each_call_up_then_alternates_them() -> None:
+    calls: list[str] = []
+    ms = best_ms([lambda: calls.append("a"), lambda: calls.append("b")], repeats=2)
+    assert calls == ["a", "b", "a", "b", "a", "b"]
+    assert len(ms) == 2
+    assert all(math.isfinite(m) and m >= 0.0 for m in ms)
+
+
 def test_ipm_benchmark_quick(tmp_path: Path) -> None:
     done = subprocess.run(
         [sys.executable, "-m", "benchmark", "ipm", "--quick", "--json", "--plot-dir", tmp_path],
@@ -56,8 +64,15 @@ def test_ipm_benchmark_quick(tmp_path: Path) -> None:
         assert math.isfinite(figures["default"][key]), key
     assert figures["default"]["ms"] > 0
     assert 0.0 <= figures["default"]["coverage"] <= 1.0
-    assert math.isfinite(figures["overhead_vs_raw_sgbm"])
-    assert figures["overhead_vs_raw_sgbm"] > 0
+    for key in ("overhead_vs_raw_sgbm_window", "overhead_vs_raw_sgbm"):
+        assert math.isfinite(figures[key]), key
+        assert figures[key] > 0, key
+    assert figures["target_overhead_vs_raw_sgbm_window"] == TARGET_OVERHEAD
+    for row in figures["settings"]:
+        # SGBM's window holds the cart opening and lies inside the frame.
+        assert 0.0 < row["window_share"] <= 1.0
+        assert all(0.0 < share <= 1.0 for share in row["window_share_per_frame"])
+        assert math.isfinite(row["ms_raw_sgbm_window"])
     assert len(figures["pareto"]) > 0
     for row in figures["pareto"]:
         assert all(math.isfinite(row[k]) for k in ("ms", "mae_m", "coverage"))

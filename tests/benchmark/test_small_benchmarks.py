@@ -37,8 +37,16 @@ def test_camera_benchmark_quick() -> None:
 
 
 def test_loop_benchmark_quick() -> None:
+    from scenes import load_scenario
+
     figures = quick_json("loop")
+    camera = load_scenario("scenario_a").camera("ipm")
+    assert figures["shot_noise"] == camera.imaging.noise.shot_noise
     assert figures["rtf_stereo_fusion_720p"] > 0
+    for key in ("rtf_stereo_fusion_720p", "rtf_ground_truth"):
+        runs = figures[f"{key}_runs"]
+        assert figures[key] == max(runs), key
+        assert min(runs) <= figures[f"{key}_median"] <= max(runs), key
     assert figures["rtf_ground_truth"] > figures["rtf_stereo_fusion_720p"]
     assert set(figures["stereo_ms_per_tick"]) == {
         "sensors",
