@@ -1,6 +1,6 @@
 """The reference IPM: rectified stereo pair → OpenCV StereoSGBM → cart-frame heightmap.
 
-Pipeline of :meth:`StereoIPM.process` (DESIGN.md, "Evaluation"):
+Pipeline of :meth:`StereoIPM.process`:
 
 1. **Image checks.** The left image's grey levels over the cart's opening (the pixels whose
    ray crosses the rim rectangle, from the vehicle state) must not be too dark (mean below
@@ -60,7 +60,7 @@ from scenes.specs import CartSpec
 from scenes.trajectory import stream_impact
 from sensors.stereo import StereoCamera
 
-# -- constants (one place, STYLE.md 10) -----------------------------------------------------
+# -- constants (one place) ------------------------------------------------------------------
 
 #: OpenCV's SGBM modes by name.
 SGBM_MODES = {
@@ -128,7 +128,7 @@ SATURATED_GREY = 250.0
 
 @dataclass(frozen=True)
 class SGBMConfig:
-    """Parameters of ``cv2.StereoSGBM`` (REFERENCE.md, Stereo).
+    """Parameters of ``cv2.StereoSGBM`` (OpenCV documentation and source of ``cv::StereoSGBM``).
 
     mode: ``"SGBM"``, ``"SGBM_3WAY"`` (4 fixed stripes, ≤ 4 threads, deterministic),
     ``"HH4"`` or ``"HH"``. num_disparities: multiple of 16, px. block_size: odd, px.

@@ -200,8 +200,20 @@ def test_auger_occlusion_counts_auger_pixels_inside_the_opening_only() -> None:
     labels[10:20, 20:30] = Label.AUGER  # 100 px inside
     labels[0:5, :] = Label.AUGER  # outside: not counted
     assert auger_occlusion(labels, opening) == 0.25
-    assert auger_occlusion(labels, np.zeros_like(opening)) != auger_occlusion(labels, opening)
+    # Whatever lies outside the opening does not count.
+    outside_all_auger = labels.copy()
+    outside_all_auger[~opening] = Label.AUGER
+    assert auger_occlusion(outside_all_auger, opening) == 0.25
     assert math.isnan(auger_occlusion(labels, np.zeros_like(opening)))
+    # A ragged opening (a disc) over a scatter of every label: a pixel-by-pixel count.
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:40, 0:60]
+    disc = np.hypot(rows - 20.3, cols - 31.7) < 14.0
+    scatter = rng.integers(0, len(Label), size=disc.shape).astype(np.uint8)
+    inside = [(r, c) for r in range(40) for c in range(60) if disc[r, c]]
+    n_auger = sum(int(scatter[r, c]) == Label.AUGER for r, c in inside)
+    assert 0 < n_auger < len(inside)
+    assert auger_occlusion(scatter, disc) == n_auger / len(inside)
 
 
 def test_visible_points_need_matching_depth_label_and_image() -> None:
@@ -388,10 +400,20 @@ def test_small_study_ranks_by_score_and_writes_the_same_bytes_twice(tmp_path: Pa
         assert float(r["coverage"]) == pytest.approx(
             0.5 * (float(r["coverage_near"]) + float(r["coverage_far"])), abs=2e-6
         )
+    # The seed's first conclusion, decided from the CSV's rows: the best auger row against
+    # the one combine-body row.
     summary = json.loads((a / "summary.json").read_text(encoding="utf-8"))
-    best_auger = summary["auger_vs_combine_body"]["best_auger"]["score"]
-    best_body = summary["auger_vs_combine_body"]["best_combine_body"]["score"]
-    assert summary["auger_beats_combine_body"] == (best_auger > best_body)
+    auger_rows = [r for r in rows if r["mount"].startswith("auger ")]
+    (body_row,) = [r for r in rows if r["mount"] == "cab roof"]
+    best_auger_row = max(auger_rows, key=lambda r: float(r["score"]))
+    versus = summary["auger_vs_combine_body"]
+    assert versus["best_auger"]["mount"] == best_auger_row["mount"]
+    assert versus["best_auger"]["score"] == pytest.approx(float(best_auger_row["score"]), abs=1e-6)
+    assert versus["best_combine_body"]["mount"] == "cab roof"
+    assert versus["best_combine_body"]["score"] == pytest.approx(float(body_row["score"]), abs=1e-6)
+    assert summary["auger_beats_combine_body"] is (
+        float(best_auger_row["score"]) > float(body_row["score"])
+    )
     assert summary["mid_tube_beats_boot"] is None  # no candidate beyond the middle
     figures = sorted(p.name for p in (a / "figures").iterdir())
     assert len(figures) == 4

@@ -295,7 +295,9 @@ def run_unload(
 ):
     """Pour with the fill model at the true flow from BOOT_NEAR and feed perfect IPM frames
     of the truth to a fusion and a model-only estimator (both with ``est_flow``). One
-    second of auger-off frames first. Returns per-frame rows."""
+    second of auger-off frames first. Returns per-frame rows (time since the auger
+    started, the truth, the fusion estimate, the model-only estimate, the frame, the
+    truth's impact point)."""
     truth = level_model(0.5, truth_cell_m)
     fusion = FusionEstimator(CART, GRAIN, est_flow, CONFIG)
     model_only = ModelOnlyEstimator(CART, GRAIN, est_flow, CONFIG)
@@ -315,8 +317,39 @@ def run_unload(
         frame = observe(truth.heightmap, t, status, hide)
         f = fusion.update(t, frame, BOOT_NEAR, on)
         m = model_only.update(t, frame, BOOT_NEAR, on)
-        rows.append((t_on, truth, f, m))
+        rows.append((t_on, truth, f, m, frame, truth.impact_point(BOOT_NEAR)))
     return rows, truth, fusion, model_only
+
+
+def expected_confidence(frames: list[IPMOutput], impact_xy_m: tuple[float, float]) -> float:
+    """r of Eq. 6.9 recomputed from the frames of one dwell: ρ² n / (n + n₀) of the mean
+    seen height in the impact window (``impact_window_cells`` around the cell of
+    ``impact_xy_m``) against time, over the active frames."""
+    cell = impact_cell_of(impact_xy_m, CART)
+    assert cell is not None
+    p, q = CONFIG.impact_window_cells
+    window = (
+        slice(max(cell[0] - p, 0), cell[0] + p + 1),
+        slice(max(cell[1] - q, 0), cell[1] + q + 1),
+    )
+    active = [f for f in frames if f.status == "active" and f.mask[window].any()]
+    t = np.array([f.timestamp_s for f in active])
+    h = np.array([np.nanmean(f.heights_m[window].astype(np.float64)) for f in active])
+    rho = float(np.corrcoef(t, h)[0, 1])
+    n = len(active)
+    return max(rho, 0.0) ** 2 * n / (n + CONFIG.confidence_half_samples)
+
+
+def assert_flow_estimated(
+    flow_m3s: float, confidence: float, expected_r: float, prior_m3s: float, q_m3s: float
+) -> None:
+    """The estimate carries the expected confidence r, above 0.7 (so the bound below is
+    under half the prior's offset), and by Eq. 6.9 lies within (1 − r)·|prior − q| +
+    r·0.05 q of q: the measurement term k̂_h / (dH/dV) is within 5 % of the true flow."""
+    assert confidence == pytest.approx(expected_r, rel=1e-6)
+    assert confidence > 0.7, confidence
+    bound = (1.0 - confidence) * abs(prior_m3s - q_m3s) + confidence * 0.05 * q_m3s
+    assert abs(flow_m3s - q_m3s) <= bound, (flow_m3s / q_m3s, bound / q_m3s)
 
 
 def window_mae(pred: np.ndarray, truth: GrainFillModel) -> float:
@@ -327,7 +360,8 @@ def window_mae(pred: np.ndarray, truth: GrainFillModel) -> float:
 
 def test_perfect_observations_track_truth():
     q = 0.12  # m³/s (3.4 bu/s)
-    rows, truth, fusion, _ = run_unload(q, q, 20.0, truth_cell_m=CELL_M)
+    prior = 0.85 * q
+    rows, truth, fusion, _ = run_unload(q, prior, 20.0, truth_cell_m=CELL_M)
     last = rows[-1][2]
     err = last.heights_m - truth_ipm(truth.heightmap)
     assert last.initialised
@@ -337,7 +371,12 @@ def test_perfect_observations_track_truth():
     assert np.abs(err).mean() < 0.02, np.abs(err).mean()
     assert window_mae(last.heights_m, truth) < 0.03
     assert fusion.model.grain_volume_m3 == pytest.approx(truth.grain_volume_m3, rel=0.01)
-    assert last.flow_m3s == pytest.approx(q, rel=0.05)
+    # The flow starts 15 % low; one dwell from the first auger-on frame to the end, every
+    # frame seen. The measurement term is 3.5 % low here (dH/dV after two fixed-point
+    # iterations from the low prior, and 5 cm quantisation), within the 5 % bound.
+    dwell = [r for r in rows if r[0] > 0.0]
+    r_expected = expected_confidence([r[4] for r in dwell], dwell[0][5])
+    assert_flow_estimated(last.flow_m3s, last.flow_confidence, r_expected, prior, q)
 
 
 def test_biased_initial_flow_is_corrected():
@@ -467,19 +506,34 @@ def test_guard_no_height_change_while_pouring(case):
 @settings(max_examples=4, deadline=None)
 @given(phase=st.integers(0, 1))
 def test_guard_status_flipping_every_frame(phase):
+    """Every other frame not ready: the flow estimate is fitted from the active frames
+    alone (its confidence counts only them) and moves the 15 % high prior toward the true
+    flow as Eq. 6.9 says."""
     q = 0.12
+    prior = 1.15 * q
     truth = level_model(0.5)
-    est = FusionEstimator(CART, GRAIN, 1.15 * q, CONFIG)
+    est = FusionEstimator(CART, GRAIN, prior, CONFIG)
+    frames: list[IPMOutput] = []
+    impact_xy = None
     for k in range(100):
         t = k * DT_S
         on = k > 2
         if on:
             truth.step(BOOT_NEAR, q, DT_S)
         status = "active" if (k + phase) % 2 == 0 else "not_ready"
-        e = est.update(t, observe(truth.heightmap, t, status), BOOT_NEAR, on)
+        frame = observe(truth.heightmap, t, status)
+        e = est.update(t, frame, BOOT_NEAR, on)
         assert_sane(e, est)
+        if on:
+            impact_xy = truth.impact_point(BOOT_NEAR) if impact_xy is None else impact_xy
+            frames.append(frame)
     assert e.initialised
-    assert abs(e.flow_m3s / q - 1.0) < 0.15  # an estimate was made from the active half
+    assert impact_xy is not None
+    # 48 or 49 active frames in the dwell; the measurement term is within 1.3 % of q.
+    assert sum(f.status == "active" for f in frames) == 48 + phase
+    assert_flow_estimated(
+        e.flow_m3s, e.flow_confidence, expected_confidence(frames, impact_xy), prior, q
+    )
 
 
 def test_guard_none_and_not_ready_only_predict():

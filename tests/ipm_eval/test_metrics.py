@@ -46,22 +46,60 @@ def test_constant_offset(offset_m: float) -> None:
     assert (r.coverage, r.n_cells, r.n_truth_cells) == (1.0, 576, 576)
 
 
+def nmad_by_sorting(e: np.ndarray) -> float:
+    """NMAD_SCALE × the median absolute deviation from the median, from sorted lists (an
+    even count: the mean of the two middle order statistics)."""
+    s = sorted(float(v) for v in np.ravel(e))
+    n = len(s)
+    assert n % 2 == 0
+
+    def middle(v: list[float]) -> float:
+        return 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+    med = middle(s)
+    return NMAD_SCALE * middle(sorted(abs(v - med) for v in s))
+
+
 def test_single_outlier_moves_mae_by_outlier_over_n_but_not_nmad() -> None:
+    """Skewed errors e_k = a (k / N)², k = 0…N, N = 575, in a fixed shuffle of the grid:
+    mean = MAE = a (2N + 1) / (6N), mean e² = a² (2N + 1)(3N² + 3N − 1) / (30 N³), NMAD by
+    sorting. A +2 m outlier moves MAE and bias by exactly 2 / n wherever it lands; on the
+    largest error it leaves NMAD bit-identical; on the error just above the median (which
+    moves the median up one order statistic) NMAD is what sorting gives, within 1 % of
+    the outlier-free value."""
+    a = 0.1
+    big_n = SHAPE[0] * SHAPE[1] - 1
+    n = big_n + 1
     truth = np.zeros(SHAPE)
-    rng = np.random.default_rng(0)
-    pred = rng.normal(0.0, 0.03, SHAPE)
+    order = np.random.default_rng(0).permutation(n)
+    e = a * (np.arange(n) / big_n) ** 2
+    pred = np.empty(n)
+    pred[order] = e
+    pred = pred.reshape(SHAPE)
     base = heightmap_errors(pred, truth)
-    pred_out = pred.copy()
-    pred_out[4, 5] += 2.0  # |e| grows by exactly 2 m there (it stays positive)
-    assert pred[4, 5] > -1.0
-    with_out = heightmap_errors(pred_out, truth)
-    n = SHAPE[0] * SHAPE[1]
-    assert with_out.mae_m - base.mae_m == pytest.approx(
-        (abs(pred_out[4, 5]) - abs(pred[4, 5])) / n, abs=1e-12
-    )
-    # The median moves by at most one order statistic; NMAD by a tiny amount.
-    assert with_out.nmad_m == pytest.approx(base.nmad_m, rel=0.02)
-    assert with_out.rmse_m > 2.0 / math.sqrt(n) * 0.99
+    mean = a * (2 * big_n + 1) / (6 * big_n)
+    mean_sq = a**2 * (2 * big_n + 1) * (3 * big_n**2 + 3 * big_n - 1) / (30 * big_n**3)
+    assert base.bias_m == pytest.approx(mean, abs=1e-15)
+    assert base.mae_m == pytest.approx(mean, abs=1e-15)
+    assert base.rmse_m == pytest.approx(math.sqrt(mean_sq), abs=1e-15)
+    assert base.nmad_m == pytest.approx(nmad_by_sorting(pred), abs=1e-15)
+
+    top = np.unravel_index(order[n - 1], SHAPE)
+    above_median = np.unravel_index(order[n // 2], SHAPE)
+    for cell, unchanged in ((top, True), (above_median, False)):
+        pred_out = pred.copy()
+        pred_out[cell] += 2.0
+        with_out = heightmap_errors(pred_out, truth)
+        assert with_out.mae_m - base.mae_m == pytest.approx(2.0 / n, abs=1e-15), cell
+        assert with_out.bias_m - base.bias_m == pytest.approx(2.0 / n, abs=1e-15), cell
+        rmse = math.sqrt(mean_sq + ((pred[cell] + 2.0) ** 2 - pred[cell] ** 2) / n)
+        assert with_out.rmse_m == pytest.approx(rmse, abs=1e-15), cell
+        assert with_out.nmad_m == pytest.approx(nmad_by_sorting(pred_out), abs=1e-15), cell
+        if unchanged:
+            assert with_out.nmad_m == base.nmad_m
+        else:
+            assert with_out.nmad_m != base.nmad_m
+            assert abs(with_out.nmad_m / base.nmad_m - 1.0) < 0.01
 
 
 def test_nmad_of_a_hand_example() -> None:

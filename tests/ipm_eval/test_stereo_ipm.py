@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipm_eval.ipm_output import IPMOutput
+from ipm_eval.ipm_output import HEIGHT_STEP_M, IPMOutput
 from ipm_eval.metrics import heightmap_errors
 from ipm_eval.stereo_ipm import (
     SGBMConfig,
@@ -201,15 +201,45 @@ def test_unloading_frame_meets_the_mae_target(unloading) -> None:
     assert err.share_over_15cm <= 0.05
 
 
+def _hidden_behind_near_wall(world, rig, truth_m: np.ndarray) -> np.ndarray:
+    """(32, 18) bool: the cells whose whole footprint on the true surface (raised by half
+    an output step) is out of sight of a camera of the rig, the line of sight passing
+    under the near wall's inner top edge (y = −W/2, z = rim) that the camera looks over."""
+    cart = world.cart
+    y_wall, rim = -0.5 * cart.width_m, cart.rim_z_m
+    y_far_edge = y_wall + cart.width_m / IPM_GRID_SHAPE[1] * np.arange(1, IPM_GRID_SHAPE[1] + 1)
+    surface_z = truth_m + rim + 0.5 * HEIGHT_STEP_M
+    T_cart_world = np.linalg.inv(world.T_world_cart)
+    hidden = np.zeros(IPM_GRID_SHAPE, dtype=bool)
+    for cam in (rig.left, rig.right):
+        _, cy, cz = (T_cart_world @ cam.T_world_cam)[:3, 3]
+        assert cy < y_wall, cy  # outside the near wall
+        assert cz > rim, cz  # above the rim
+        # Where the line of sight through the edge meets the height surface_z.
+        y_shadow = cy + (cz - surface_z) / (cz - rim) * (y_wall - cy)
+        hidden |= y_far_edge[None, :] <= y_shadow
+    return hidden
+
+
 def test_hidden_strip_behind_the_near_wall_is_unseen_not_guessed(half_full) -> None:
-    """The camera looks over the near wall (y = −W/2): the grain right behind it is hidden,
-    and a point matched on the wall's outside must not be read as grain below the
-    surface — those cells stay NaN instead of reading low."""
+    """The camera looks over the near wall (y = −W/2): the cells wholly in the wall's
+    shadow, from the rig and wall geometry, are NaN (a point matched on the wall's outside
+    is not read as grain below the surface), while next to the shadow the IPM sees and
+    reads the surface."""
     world, rig, left, right = half_full
     out = _process(StereoIPM(), world, rig, left, right)
     truth = _truth(world)
-    seen_near = out.mask[:, :2]
-    assert np.all(out.heights_m[:, :2][seen_near] >= truth[:, :2][seen_near] - 0.1)
+    hidden = _hidden_behind_near_wall(world, rig, truth)
+    # Level 0.9 m seen from 3.2 m: the shadow ends 0.48 m in, two whole columns.
+    assert hidden.sum() >= 2 * IPM_GRID_SHAPE[0], hidden.sum(axis=0)
+    assert not out.mask[hidden].any(), np.argwhere(out.mask & hidden).tolist()
+    # The two columns beyond the shadow are seen in most rows, at the true level.
+    j_next = int(np.flatnonzero(hidden.any(axis=0)).max()) + 1
+    beside = np.zeros(IPM_GRID_SHAPE, dtype=bool)
+    beside[:, j_next : j_next + 2] = True
+    assert out.mask[beside].mean() >= 0.6, out.mask[beside].sum(axis=0)
+    seen = beside & out.mask
+    assert np.abs(out.heights_m[seen] - truth[seen]).max() <= HEIGHT_STEP_M + 1e-6
 
 
 def test_extraction_is_deterministic(half_full) -> None:

@@ -51,6 +51,10 @@ BOOT_Z_M = 3.85
 HEIGHT_TOL_M = 1e-9
 #: Relative mass-balance tolerance over a whole unload (the issue's 1e-6).
 MASS_RTOL = MASS_BALANCE_RTOL
+#: One pour against the surface's gain: relative to the pour, and float64 rounding of the
+#: surface integral of a full cart (~1e-16 of some 50 m³), m³.
+POUR_BALANCE_RTOL = 1e-9
+POUR_BALANCE_ATOL_M3 = 1e-12
 ALPHAS_DEG = [1.0, 10.0, 23.0, 45.0, 89.0]
 
 
@@ -112,11 +116,22 @@ def assert_finite_state(model: GrainFillModel) -> None:
         assert math.isfinite(getattr(model, name)), f"{name} is not finite"
 
 
-def assert_pour_result(result: PourResult) -> None:
-    """Every field finite, poured = in cart + spilled, spill cells sum to the spill, and
-    neither share is negative beyond the mass-balance tolerance (in cart is booked as
-    poured - spilled, so when all of a small pour lands on deep ground cells the rounding
-    of their added thickness can leave it at -1e-11 of the pour)."""
+def surface_volume_m3(model: GrainFillModel) -> float:
+    """Grain in the cart integrated from the surface, independently of the model's books:
+    Σ (surface − floor) d² over the interior cells, the floor from ``cart.floor_z`` at the
+    cell centres, m³."""
+    x, y = model.heightmap.cell_centres()
+    floor_m = model.cart.floor_z(x[:, None], y[None, :])
+    return float(np.sum(model.surface_m[model.interior_slice] - floor_m)) * model.cell_m**2
+
+
+def assert_pour_result(result: PourResult, gained_m3: float) -> None:
+    """Every field finite; poured = gained + spilled, with ``gained_m3`` the grain the
+    surface gained over the cart floor (:func:`surface_volume_m3` after minus before);
+    the in-cart share is that gain; spill cells sum to the spill; neither share is
+    negative beyond the mass-balance tolerance (in cart is booked as poured - spilled, so
+    when all of a small pour lands on deep ground cells the rounding of their added
+    thickness can leave it at -1e-11 of the pour)."""
     scalars = (*result.impact_xy_m, result.poured_m3, result.in_cart_m3)
     scalars += (result.spilled_m3, result.delta_h_m)
     assert all(math.isfinite(v) for v in scalars), result
@@ -125,10 +140,32 @@ def assert_pour_result(result: PourResult) -> None:
     assert result.spill_xy_m.shape == (len(result.spill_cell_m3), 2)
     assert np.all(result.spill_cell_m3 > 0.0)
     scale = max(result.poured_m3, 1e-300)
-    assert abs(result.poured_m3 - result.in_cart_m3 - result.spilled_m3) <= 1e-12 * scale
+    tol = POUR_BALANCE_RTOL * result.poured_m3 + POUR_BALANCE_ATOL_M3
+    assert abs(result.poured_m3 - gained_m3 - result.spilled_m3) <= tol, (result, gained_m3)
+    assert abs(result.in_cart_m3 - gained_m3) <= tol, (result.in_cart_m3, gained_m3)
     assert abs(float(np.sum(result.spill_cell_m3)) - result.spilled_m3) <= 1e-12 * scale
     assert result.spilled_m3 >= 0.0
     assert result.in_cart_m3 >= -MASS_RTOL * scale
+
+
+def checked_pour(
+    model: GrainFillModel, xy: tuple[float, float], volume_m3: float, duration_s: float = 0.0
+) -> PourResult:
+    """``model.pour`` with :func:`assert_pour_result` against the surface's gain."""
+    before = surface_volume_m3(model)
+    r = model.pour(xy, volume_m3, duration_s=duration_s)
+    assert_pour_result(r, surface_volume_m3(model) - before)
+    return r
+
+
+def checked_step(
+    model: GrainFillModel, auger_xyz_m: tuple[float, float, float], flow_m3s: float, dt_s: float
+) -> PourResult:
+    """``model.step`` with :func:`assert_pour_result` against the surface's gain."""
+    before = surface_volume_m3(model)
+    r = model.step(auger_xyz_m, flow_m3s, dt_s)
+    assert_pour_result(r, surface_volume_m3(model) - before)
+    return r
 
 
 def assert_balance(model: GrainFillModel, initial_m3: float = 0.0) -> None:
@@ -181,8 +218,7 @@ def test_every_step_result_balances_and_matches_the_model() -> None:
     path = AugerPath(waypoints=((0.0, 3.0), (60.0, 3.0), (120.0, -3.0)), stop_s=120.0)
     for k in range(240):
         before = model.grain_volume_m3
-        r = model.step(path.boot_xyz_m(0.5 * k, BOOT_Z_M), path.flow_m3s(0.5 * k), 0.5)
-        assert_pour_result(r)
+        r = checked_step(model, path.boot_xyz_m(0.5 * k, BOOT_Z_M), path.flow_m3s(0.5 * k), 0.5)
         gained = model.grain_volume_m3 - before
         assert gained == pytest.approx(r.in_cart_m3, rel=1e-9, abs=1e-12), f"step {k}"
         assert_balance(model)
@@ -215,8 +251,7 @@ def test_pour_on_flat_floor_forms_the_analytic_cone(alpha_deg: float) -> None:
     radius_m = 1.0  # analytic footprint; the walls are 1.74 m from the centre
     volume = math.pi * radius_m**3 * tan_a / 3.0
     _, _, impact = centre_cell(model)
-    r = model.pour(impact, volume)
-    assert_pour_result(r)
+    r = checked_pour(model, impact, volume)
     assert r.spilled_m3 == 0.0
     d = model.cell_m
     height = analytic_cone_height_m(volume, tan_a)
@@ -246,7 +281,7 @@ def test_cone_peak_at_cell_size_extremes(cart: CartSpec, cell_m: float, volume_m
     assert abs(r.delta_h_m - height) <= cell_m * CORN.tan_repose
     quarter = (0.25 * cart.length_m, 0.25 * cart.width_m)
     for xy in [(quarter[0], quarter[1]), (-quarter[0], 0.0), impact]:
-        assert_pour_result(model.pour(xy, volume_m3, duration_s=1.0))
+        checked_pour(model, xy, volume_m3, duration_s=1.0)
     assert_balance(model)
     assert_finite_state(model)
     assert_at_repose(model, floor_of(model))
@@ -416,7 +451,7 @@ def _pour_at_far_rim_until_it_spills(model: GrainFillModel) -> list[PourResult]:
     results: list[PourResult] = []
     extra = 3
     for _ in range(60):
-        results.append(model.pour(impact, 1.0))
+        results.append(checked_pour(model, impact, 1.0))
         if model.spilled_m3 > 0.0:
             extra -= 1
             if extra < 0:
@@ -432,7 +467,6 @@ def test_long_pour_at_one_spot_spills_over_the_nearest_rim_only() -> None:
     results = _pour_at_far_rim_until_it_spills(model)
     half_y = 0.5 * model.ny * model.cell_m
     for r in results:
-        assert_pour_result(r)
         assert np.all(r.spill_xy_m[:, 1] > half_y), r.spill_xy_m
     # Spilled grain is left behind: the ground around the cart keeps its height.
     surface = model.surface_m
@@ -466,14 +500,12 @@ def test_overfull_cart_spills_and_loses_nothing() -> None:
     assert v0 == pytest.approx((model.rim_z_m + 0.3) * 8.5 * model.ny * model.cell_m, rel=1e-6)
     x, y = model.heightmap.cell_centres()
     at_wall = (float(x[model.nx // 2]), float(y[-1]))
-    r = model.pour(at_wall, 0.2)
-    assert_pour_result(r)
+    r = checked_pour(model, at_wall, 0.2)
     assert 0.0 < r.spilled_m3 < 0.2
     assert np.all(r.spill_xy_m[:, 1] > 0.5 * model.ny * model.cell_m)
     assert model.grain_volume_m3 == pytest.approx(v0 + 0.2 - r.spilled_m3, abs=1e-9)
     for k in range(5):
-        r = model.pour(at_wall, 10 * MAX_FLOW_M3S * 1.0, duration_s=1.0)
-        assert_pour_result(r)
+        r = checked_pour(model, at_wall, 10 * MAX_FLOW_M3S * 1.0, duration_s=1.0)
         assert r.spilled_m3 > 0.0, f"pour {k}: an overfull cart kept everything"
         assert_balance(model, v0)
     assert_finite_state(model)
@@ -486,8 +518,7 @@ def test_impact_on_the_ground_ring_spills_everything() -> None:
     inner = model.interior_slice
     before = model.surface_m[inner].tobytes()
     half_y = 0.5 * model.ny * model.cell_m
-    r = model.pour((0.3, half_y + 0.5 * model.cell_m), 0.05, duration_s=1.0)
-    assert_pour_result(r)
+    r = checked_pour(model, (0.3, half_y + 0.5 * model.cell_m), 0.05, duration_s=1.0)
     assert r.spilled_m3 == pytest.approx(0.05, rel=1e-12)
     assert np.all(r.spill_xy_m[:, 1] > half_y)
     assert model.surface_m[inner].tobytes() == before
@@ -500,8 +531,7 @@ def test_impact_beyond_the_grid_spills_everything(far: float) -> None:
     point, the grid bit-identical."""
     model = GrainFillModel(FLAT, CORN)
     before = model.surface_m.tobytes()
-    r = model.pour((far, -far), 0.3, duration_s=2.0)
-    assert_pour_result(r)
+    r = checked_pour(model, (far, -far), 0.3, duration_s=2.0)
     assert r.spilled_m3 == 0.3
     assert r.in_cart_m3 == 0.0
     np.testing.assert_array_equal(r.spill_xy_m, [[far, -far]])
@@ -529,8 +559,7 @@ def test_jostling_conserves_mass_against_a_wall(cart: CartSpec, cell_m: float) -
     floor_m = floor_of(model)
     x, y = model.heightmap.cell_centres()
     for k in range(3):
-        r = model.pour((float(x[model.nx // 2]), float(y[-1])), 1.5, duration_s=5.0)
-        assert_pour_result(r)
+        checked_pour(model, (float(x[model.nx // 2]), float(y[-1])), 1.5, duration_s=5.0)
         assert model.grain_volume_m3 == pytest.approx(1.5 * (k + 1), rel=1e-9)
     assert np.all(model.surface_m >= floor_m)
     assert_finite_state(model)
@@ -608,8 +637,7 @@ def test_a_tiny_pour_is_accepted_and_balances(volume_m3: float) -> None:
     centre, so the impact cell's cone offset is not 0) is a valid input: it pours, the
     books balance, nothing becomes NaN."""
     model = GrainFillModel(FLAT, CORN)
-    r = model.pour((0.01, 0.02), volume_m3)
-    assert_pour_result(r)
+    checked_pour(model, (0.01, 0.02), volume_m3)
     assert model.poured_m3 == volume_m3
     assert_finite_state(model)
 
@@ -696,8 +724,7 @@ def test_stream_into_the_outside_of_a_wall_lands_outside_and_spills() -> None:
     assert boot[1] < iy < -half_y - FLAT.wall_thickness_m
     inner = model.interior_slice
     before = model.surface_m[inner].tobytes()
-    r = model.step(boot, MAX_FLOW_M3S, 1.0)
-    assert_pour_result(r)
+    r = checked_step(model, boot, MAX_FLOW_M3S, 1.0)
     assert r.spilled_m3 == pytest.approx(r.poured_m3, rel=1e-12)
     assert model.surface_m[inner].tobytes() == before
 
@@ -732,7 +759,7 @@ def test_time_step_extremes_pour_the_flow_times_the_time(dt_s: float) -> None:
     holds exactly flow·10 s (nothing spills), finite, free drops at repose."""
     model = GrainFillModel(PARKER, CORN)
     for _ in range(round(10.0 / dt_s)):
-        assert_pour_result(model.step(BOOT_XYZ_M, MAX_FLOW_M3S, dt_s))
+        checked_step(model, BOOT_XYZ_M, MAX_FLOW_M3S, dt_s)
     assert model.poured_m3 == pytest.approx(MAX_FLOW_M3S * 10.0, rel=1e-9)
     assert model.grain_volume_m3 == pytest.approx(MAX_FLOW_M3S * 10.0, rel=1e-9)
     assert model.spilled_m3 == 0.0
@@ -746,8 +773,7 @@ def test_flow_extremes_balance(flow_factor: float) -> None:
     model = GrainFillModel(PARKER, CORN)
     flow = flow_factor * MAX_FLOW_M3S
     for k in range(6):
-        r = model.step((3.0 - k, -1.0, 3.85), flow, 5.0)
-        assert_pour_result(r)
+        r = checked_step(model, (3.0 - k, -1.0, 3.85), flow, 5.0)
         assert r.poured_m3 == flow * 5.0
         assert_balance(model)
     assert model.poured_m3 == pytest.approx(flow * 30.0, rel=1e-12)
@@ -945,8 +971,7 @@ def test_random_pours_conserve_volume_stay_finite_and_at_repose(
     floor_m = floor_of(model)
     for k, (x, y, volume, duration) in enumerate(pours):
         before = model.grain_volume_m3
-        r = model.pour((x, y), volume, duration_s=duration)
-        assert_pour_result(r)
+        r = checked_pour(model, (x, y), volume, duration_s=duration)
         assert model.grain_volume_m3 - before == pytest.approx(r.in_cart_m3, abs=1e-9), k
         assert_balance(model)
         assert_finite_state(model)
