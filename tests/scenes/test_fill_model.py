@@ -1,4 +1,4 @@
-"""Tests of the grain fill model (seed section 3.1.2 with the corrections of DESIGN.md).
+"""Tests of the grain fill model (seed section 3.1.2 with the corrections in docs/design.md).
 
 Every test asserts an analytic answer, a conservation law or a bound. Conventions used
 throughout:
