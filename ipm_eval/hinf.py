@@ -10,8 +10,9 @@ Weights (Fig. 4.5; the seed shows them only as plots, so the numbers here are ch
 tuned until the seed's closed-loop figures hold, see :data:`PERFORMANCE_WEIGHT` and
 :data:`EFFORT_WEIGHT`):
 
-* W_P(s) = (s / M + ω_b) / (s + ω_b A): a large penalty 1/A at low frequency (small
-  steady-state error), falling to 1/M above the cut-off ω_b.
+* W_P(s) = (s / M + ω_b) / (s + ω_b A): a large penalty 1/A at low frequency, falling
+  to 1/M above the cut-off ω_b. γ < 1 gives |S(0)| < A, so A is the bound on the
+  steady-state error of a step (0.2 % in the shipped design).
 * W_U(s) = k (s / ω_z + 1) / (s / (r ω_z) + 1): a bounded effort penalty k at low
   frequency that rises by r above ω_z (the high-frequency cut-off of the allowed effort,
   "to prevent the abrupt change of the Machine Sync command").
@@ -41,21 +42,31 @@ import scipy.signal
 
 from scenes.machine_sync import PLANT_COEFFICIENTS
 
-#: W_P = (s/M + ω_b) / (s + ω_b A). ``cutoff_rad_s`` ω_b = 0.7: the seed's "cut-off
-#: frequency of 0.7 Hz" read as 0.7 rad/s — with 0.7 Hz (4.4 rad/s) mixsyn reaches only
-#: γ ≈ 1.7 and the loop cannot match the seed's own 0.49 rad/s crossover (measured);
-#: ``high_freq_gain_inv`` M = 1.2 (|S| ≤ 1.2 γ above ω_b, chosen) and ``low_freq_gain``
-#: A = 0.03 (|S(0)| ≤ 0.03 γ, chosen) were tuned together with W_U.
+#: W_P = (s/M + ω_b) / (s + ω_b A), with the W_U below (all figures measured on the
+#: continuous loop with G_S, or G_L where named):
+#:
+#: * ``cutoff_rad_s`` ω_b = 0.7: the seed's "cut-off frequency of 0.7 Hz" read as
+#:   0.7 rad/s. With 0.7 Hz (4.4 rad/s) mixsyn reaches only γ ≈ 1.27, the crossover moves
+#:   to 3.4 rad/s (seed: 0.49 rad/s) and the effort of an 0.8 m step peaks at 3.4 m.
+#: * ``low_freq_gain`` A = 0.002 bounds the steady-state error, |S(0)| ≤ A γ ≈ 0.2 %:
+#:   closed-loop DC gain 0.9980, a 0.8 m step ends 1.6 mm short. A = 0.03 leaves 2.9 %
+#:   (DC gain 0.971, 2.3 cm short); A = 0.001 halves the error again but raises the G_L
+#:   overshoot from 4.5 % to 4.6 %. The weight's pole ω_b A = 1.4e-3 rad/s becomes a
+#:   pole of K, which stays stable and well scaled (state-matrix entries below 20).
+#: * ``high_freq_gain_inv`` M = 1.05 (|S| ≤ 1.05 γ above ω_b): the 3 m G_L step
+#:   overshoots by 4.5 % (seed: about 4 %); M = 1.2 gives 5.7 % and an 0.8 m step effort
+#:   of 1.003 m, over the small-nudge limit; M = 1.0 needs γ = 1.02 > 1.
 PERFORMANCE_WEIGHT: dict[str, float] = {
-    "high_freq_gain_inv": 1.2,
+    "high_freq_gain_inv": 1.05,
     "cutoff_rad_s": 0.7,
-    "low_freq_gain": 0.03,
+    "low_freq_gain": 0.002,
 }
 
-#: W_U = k (s/ω_z + 1) / (s/(r ω_z) + 1): ``gain`` k = 0.3, ``corner_rad_s`` ω_z = 5 rad/s,
-#: ``rise`` r = 10 (chosen and tuned: |K S| stays below 1.1 for a unit step, so an 0.8 m
-#: move stays under the 1 m small-nudge limit, and the G_L overshoot stays below 5 %).
-EFFORT_WEIGHT: dict[str, float] = {"gain": 0.3, "corner_rad_s": 5.0, "rise": 10.0}
+#: W_U = k (s/ω_z + 1) / (s/(r ω_z) + 1): ``gain`` k = 0.05, ``corner_rad_s`` ω_z = 5 rad/s,
+#: ``rise`` r = 10 (chosen and tuned with W_P, measured: the effort of an 0.8 m step peaks
+#: at 0.90 m, under the 1 m small-nudge limit, with γ = 0.978; k = 0.3 lowers the peak to
+#: 0.82 m but needs γ = 1.09 > 1 and overshoots the G_L step by 5.2 %).
+EFFORT_WEIGHT: dict[str, float] = {"gain": 0.05, "corner_rad_s": 5.0, "rise": 10.0}
 
 #: Default wall-clock limit of one synthesis, s (chosen: a successful mixsyn of this
 #: order-4 problem takes well under a second; the child's imports take one or two).
