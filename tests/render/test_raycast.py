@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from render.geometry import Label, MeshPart, SceneGeometry
@@ -137,6 +137,7 @@ def test_plane_at_known_distance_fills_the_image_with_that_depth() -> None:
 
 
 @settings(max_examples=25, deadline=None)
+@example(yaw=0.5, pitch=1.0, roll=0.0, tilt=0.5, azimuth=0.5, distance=0.5)
 @given(
     yaw=st.floats(-math.pi, math.pi),
     pitch=st.floats(-1.2, 1.2),
@@ -177,7 +178,15 @@ def test_tilted_plane_gives_analytic_per_pixel_depth(
     expected = np.where(denom < 0, ((p0 - o) @ n) / np.where(denom < 0, denom, 1.0), np.nan)
     hit = np.isfinite(expected) & (expected > 0)
     assert np.all(hit), "the plane spans the view by construction"
-    np.testing.assert_allclose(out["depth"], expected, rtol=REL_TOL, atol=0)
+    # The quad's vertices are float32 in the world frame: each coordinate is off by up to
+    # half its spacing (7.6e-6 m at 150 m), so the surface sits up to √3 times that from the
+    # exact plane, and a ray meeting it at incidence θ reads up to that / cos θ farther or
+    # nearer (a convex combination of the vertices moves no more than they do).
+    vertex_error_m = math.sqrt(3.0) * 0.5 * float(np.spacing(np.float32(np.abs(corners).max())))
+    cos_incidence = np.abs(denom) / np.linalg.norm(d, axis=-1)
+    bound = REL_TOL * expected + vertex_error_m / cos_incidence
+    err = np.abs(out["depth"] - expected)
+    assert np.all(err <= bound), f"worst excess {np.max(err - bound):.3e} m"
 
 
 def test_hit_points_project_back_onto_their_pixel_centres() -> None:
