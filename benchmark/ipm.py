@@ -124,7 +124,7 @@ def _frames(worlds: list[tuple[str, Any, Any]], size: tuple[int, int]) -> list[F
     """Render and form each frame of the set at ``size`` (seed 0 per frame)."""
     import cv2
 
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval.perception.ipm_output import IPMOutput
     from render import Rasterizer, build_scene
     from sensors.imaging import form_image
     from sensors.stereo import StereoCamera
@@ -175,8 +175,8 @@ def best_ms(calls: Sequence[Callable[[], Any]], repeats: int) -> list[float]:
 def _measure(frames: list[Frame], config: Any, repeats: int) -> dict[str, Any]:
     """Mean over the frames of: best extractor ms, best raw compute ms on the extractor's
     SGBM window and on the whole pair, the window's share of the image, MAE, coverage."""
-    from ipm_eval.metrics import heightmap_errors
-    from ipm_eval.stereo_ipm import StereoIPM
+    from ipm_eval.metrics.errors import heightmap_errors
+    from ipm_eval.perception.stereo_ipm import StereoIPM
 
     ipm = StereoIPM(config)
     # One matcher per input size, as the extractor keeps its own: plain SGBM keeps a work
@@ -252,7 +252,7 @@ def _key(row: dict[str, Any]) -> tuple:
 def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
     import cv2
 
-    from ipm_eval.stereo_ipm import SGBMConfig
+    from ipm_eval.perception.stereo_ipm import SGBMConfig
 
     worlds = _worlds(quick)
     repeats = QUICK_REPEATS if quick else REPEATS

@@ -53,7 +53,7 @@ TARGET_RTF_GROUND_TRUTH = 200.0
 
 
 def run(quick: bool) -> dict[str, Any]:
-    from ipm_eval.loop import run_loop
+    from ipm_eval.loop.closed_loop import run_loop
     from scenes import load_scenario
 
     s = load_scenario(SCENARIO)

@@ -240,7 +240,7 @@ def _write_frame(
 ) -> dict[str, Any]:
     """Render what ``job.sensors`` need and write every file of the frame into ``tmp``;
     return the manifest row (also written there as ``frame.json``)."""
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval.perception.ipm_output import IPMOutput
     from render import Rasterizer, Raycaster, build_scene
     from sensors.capture import StereoCapturer, frame_rng
     from sensors.lidar import Lidar

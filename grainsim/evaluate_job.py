@@ -35,13 +35,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from grainsim.errors import UsageError
-from ipm_eval.records import csv_cell, json_ready
+from ipm_eval.metrics.records import csv_cell, json_ready
 from scenes import Scenario, load_scenario
 from scenes.constants import BUSHEL_M3
 from scenes.world import CameraSpec, LidarMountSpec, Timeline, WorldState
 
 if TYPE_CHECKING:
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval.perception.ipm_output import IPMOutput
 
 #: Eq. 6.11 window half-sizes around the impact cell, cells (chosen: ±3 along the cart,
 #: ±3 across, about 0.8 m × 0.6 m on the IPM grid of a Parker 1348).
@@ -235,7 +235,7 @@ def ipm_figures(
     (:func:`ipm_eval.heightmap_errors`), ``neighbourhood_mae_m``, ``impact_cell`` and
     ``true_impact_cell`` (as text, "" for none) and ``confidently_wrong``.
     """
-    from ipm_eval.metrics import confidently_wrong, heightmap_errors, neighbourhood_mae
+    from ipm_eval.metrics.errors import confidently_wrong, heightmap_errors, neighbourhood_mae
 
     err = heightmap_errors(out.heights_m, truth_m)
     window = truth_cell or out.impact_cell
@@ -261,10 +261,10 @@ def ipm_figures(
 def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
     """Run the plan: yields one :class:`FrameRecord` per stereo frame and, once per fill
     state with a LiDAR, a dict of the LiDAR pipeline's figures (key ``"lidar"``)."""
-    from ipm_eval.ipm_output import IPMOutput
-    from ipm_eval.lidar_benchmark import benchmark_heightmap
-    from ipm_eval.metrics import bad_n, d1_all, heightmap_errors
-    from ipm_eval.stereo_ipm import StereoIPM, StreamState
+    from ipm_eval.metrics.errors import bad_n, d1_all, heightmap_errors
+    from ipm_eval.perception.ipm_output import IPMOutput
+    from ipm_eval.perception.lidar_benchmark import benchmark_heightmap
+    from ipm_eval.perception.stereo_ipm import StereoIPM, StreamState
     from render.geometry import Label
     from sensors.capture import StereoCapturer, frame_rng
 

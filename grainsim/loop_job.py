@@ -21,7 +21,7 @@ def prepare(
 ) -> tuple[Scenario, str]:
     """Check the arguments against the scenario before anything runs; returns the
     scenario with the overrides applied and the perception source."""
-    from ipm_eval.perception import PerceptionError, make_perception
+    from ipm_eval.perception.sources import PerceptionError, make_perception
     from scenes.operation import PerceptionSpec
 
     source = scenario.perception.source if perception is None else perception
@@ -94,7 +94,7 @@ def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
     from grainsim.cli_args import output_dir, rerun_file, resolution
     from grainsim.progress import Progress
-    from ipm_eval.loop import run_loop
+    from ipm_eval.loop.closed_loop import run_loop
 
     out = output_dir(args.out)
     rrd = rerun_file(args.rerun)

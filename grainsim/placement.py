@@ -17,7 +17,7 @@ Per frame (one fill state under one condition, seen by the left camera of the ri
   (label cart, depth matching) is the rim's seen share, and a rim counts as visible when
   that share reaches :data:`RIM_VISIBLE_SHARE`.
 - **Auger occlusion.** The share of the cart opening's pixels (rays crossing the rim
-  rectangle, :meth:`ipm_eval.stereo_ipm.StereoIPM.opening_mask`) labelled auger.
+  rectangle, :meth:`ipm_eval.perception.stereo_ipm.StereoIPM.opening_mask`) labelled auger.
 
 Per placement (over its frames), :func:`placement_score` combines them; the formula and
 the reasons for it are in its docstring.

@@ -70,7 +70,7 @@ from grainsim.placement_spec import (
     default_placements,
     load_mounts,
 )
-from ipm_eval.records import csv_cell, json_ready
+from ipm_eval.metrics.records import csv_cell, json_ready
 from scenes import Scenario, load_scenario
 from scenes.world import CameraSpec, Timeline, WorldState
 
@@ -202,8 +202,8 @@ def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> F
     """Render ``task``'s frame with depth and labels, measure what it sees and run the IPM.
     ``capturers``: this candidate's stereo capturers by condition, reused and filled in."""
     from grainsim.placement import measure_visibility
-    from ipm_eval.metrics import heightmap_errors
-    from ipm_eval.stereo_ipm import StereoIPM, StreamState
+    from ipm_eval.metrics.errors import heightmap_errors
+    from ipm_eval.perception.stereo_ipm import StereoIPM, StreamState
     from sensors.capture import StereoCapturer, frame_rng
 
     capturers = {} if capturers is None else capturers
@@ -247,7 +247,7 @@ def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> F
 def frame_tasks(plan: PlacementPlan) -> Iterator[FrameTask]:
     """The plan's frames, candidate by candidate, then fill state, then condition. The
     conditioned worlds are made once here (the fill model runs in this process)."""
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval.perception.ipm_output import IPMOutput
 
     s = plan.scenario
     base = str(Path(s.source).parent) if s.source else None

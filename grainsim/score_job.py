@@ -13,7 +13,7 @@ digits, zero-padded (``000000``, ``000001``, ...; :func:`frame_id`). Per frame, 
 
 ``<frame_id>.npz`` *or* ``<frame_id>.json`` (required; exactly one of the two)
     The IPM message in the formats of :meth:`ipm_eval.IPMOutput.to_npz` /
-    :meth:`~ipm_eval.IPMOutput.to_json` (see :mod:`ipm_eval.ipm_output`): ``heights_m``
+    :meth:`~ipm_eval.IPMOutput.to_json` (see :mod:`ipm_eval.perception.ipm_output`): ``heights_m``
     (32, 18) float32, m relative to the near rim, 5 cm steps (off-grid heights are
     quantised on read), NaN = not seen; ``mask`` (32, 18) bool, True where seen (it is
     authoritative); ``status`` ``"active"`` or ``"not_ready"``; ``timestamp_s`` float64,
@@ -91,11 +91,11 @@ import numpy as np
 
 from grainsim.errors import UsageError
 from grainsim.evaluate_job import DEFAULT_P, DEFAULT_Q
-from ipm_eval.records import csv_cell, json_ready
+from ipm_eval.metrics.records import csv_cell, json_ready
 
 if TYPE_CHECKING:
     from grainsim.datasets import Dataset
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval import IPMOutput
 
 #: Format tag and version of the scores file.
 SCORES_FORMAT = "grainsim.scores"
@@ -274,7 +274,7 @@ def read_ipm_prediction(pred_dir: Path, fid: str) -> tuple[IPMOutput | None, str
 
     Returns (message or None, file name or "", problem or None).
     """
-    from ipm_eval.ipm_output import IPMOutput
+    from ipm_eval import IPMOutput
 
     present = [fid + s for s in IPM_SUFFIXES if (pred_dir / (fid + s)).exists()]
     if not present:
@@ -383,7 +383,7 @@ def score_frame(
     ground-truth heights above the near rim, m, NaN = no truth. true_cell: the true impact
     cell or None. p, q: Eq. 6.11 half-window along and across the cart, cells.
     """
-    from ipm_eval.metrics import confidently_wrong, heightmap_errors, neighbourhood_mae
+    from ipm_eval.metrics.errors import confidently_wrong, heightmap_errors, neighbourhood_mae
 
     err = heightmap_errors(message.heights_m, truth_m)
     row: dict[str, Any] = {
@@ -417,7 +417,7 @@ def score_disparity(
     disparity_px: (H, W) float predicted disparity, px, NaN = no estimate. truth_px: (H, W)
     float32 ground truth, px, NaN = invalid. grain: (H, W) bool, grain pixels.
     """
-    from ipm_eval.metrics import bad_n, d1_all
+    from ipm_eval.metrics.errors import bad_n, d1_all
 
     out: dict[str, Any] = {}
     for region in DISPARITY_REGIONS:

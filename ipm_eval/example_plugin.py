@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from ipm_eval.ipm_output import IPMOutput
-from ipm_eval.perception import PerceptionFrame, StereoPerception
+from ipm_eval.perception.ipm_output import IPMOutput
+from ipm_eval.perception.sources import PerceptionFrame, StereoPerception
 
 
 class RowFilledStereo:

@@ -13,6 +13,8 @@ each kind of violation in a scratch tree.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -22,15 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The packages, lowest first: each may import those before it and itself.
 LAYERS = ("scenes", "render", "sensors", "ipm_eval", "grainsim", "benchmark")
 
-#: Modules that consume heightmaps and vehicle state only (so they run with ground-truth
-#: perception and nothing rendered), and the packages they must never reach.
-HEADLESS_MODULES = (
-    "ipm_eval.fill_strategy",
-    "ipm_eval.movement",
-    "ipm_eval.hinf",
-    "ipm_eval.fusion",
-    "ipm_eval.fusion_profile",
-)
+#: Rooms of ``ipm_eval`` that consume heightmaps and vehicle state only (so they run with
+#: ground-truth perception and nothing rendered), and the packages they must never reach.
+HEADLESS_PACKAGES = ("ipm_eval.control", "ipm_eval.fusion")
 HEADLESS_FORBIDDEN = ("render", "sensors")
 
 
@@ -101,15 +97,41 @@ def upward_imports(root: Path) -> list[str]:
     )
 
 
+def with_parent_packages(module: str, files: dict[str, Path]) -> list[str]:
+    """What importing ``module`` runs: each enclosing package's ``__init__``, outermost
+    first, then the module itself."""
+    parts = module.split(".")
+    names = [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+    return [name for name in names if name in files]
+
+
+def headless_modules(root: Path) -> list[str]:
+    """Every module of the headless rooms, their ``__init__`` files included."""
+    return sorted(
+        module
+        for module in module_files(root)
+        if any(module == p or module.startswith(p + ".") for p in HEADLESS_PACKAGES)
+    )
+
+
 def headless_violations(root: Path) -> list[str]:
     """``module -> ... -> forbidden`` chains from a headless module to ``render`` or
-    ``sensors`` through the project's import statements (package ``__init__`` files are
-    not followed implicitly: only the modules a statement names)."""
-    graph = project_imports(root)
+    ``sensors`` through the project's import statements, following what Python runs for
+    each: importing ``a.b.c`` also runs ``a/__init__`` and ``a/b/__init__``."""
+    files = module_files(root)
+    imports = project_imports(root)
+
+    def runs(target: str) -> list[str]:
+        if target.split(".")[0] in HEADLESS_FORBIDDEN:
+            return [target]  # the chain ends here: name the module the statement names
+        return with_parent_packages(target, files)
+
+    graph = {
+        module: {m for target in targets for m in runs(target)}
+        for module, targets in imports.items()
+    }
     chains: list[str] = []
-    for start in HEADLESS_MODULES:
-        if start not in graph:
-            continue
+    for start in headless_modules(root):
         seen = {start}
         frontier: list[tuple[str, list[str]]] = [(start, [start])]
         while frontier:
@@ -133,9 +155,25 @@ def test_controller_and_fusion_never_reach_render_or_sensors() -> None:
 
 def test_the_checker_sees_every_layered_module() -> None:
     files = module_files(ROOT)
-    for module in HEADLESS_MODULES:
-        assert module in files
+    assert {"ipm_eval.control.movement", "ipm_eval.fusion.estimator"} <= set(headless_modules(ROOT))
     assert {m.split(".")[0] for m in files} == set(LAYERS)
+
+
+def test_importing_control_and_fusion_loads_no_renderer() -> None:
+    """The same rule at run time: a fresh interpreter that imports every headless module
+    has loaded neither ``render`` nor ``sensors`` (nor OpenCV or OpenGL)."""
+    modules = ", ".join(headless_modules(ROOT))
+    code = (
+        f"import {modules}\n"
+        "import sys\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('render', 'sensors', 'cv2', 'OpenGL', 'open3d'))\n"
+        "print(' '.join(bad))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip() == ""
 
 
 def _scratch_tree(tmp_path: Path, sources: dict[str, str]) -> Path:
@@ -154,13 +192,13 @@ def _scratch_tree(tmp_path: Path, sources: dict[str, str]) -> Path:
         ("scenes/world.py", "import render.raster\n", "scenes.world -> render.raster"),
         (
             "sensors/camera.py",
-            "def f():\n    from ipm_eval.metrics import x\n",
-            "sensors.camera -> ipm_eval.metrics",
+            "def f():\n    from ipm_eval.metrics.errors import x\n",
+            "sensors.camera -> ipm_eval.metrics.errors",
         ),
         (
-            "ipm_eval/loop.py",
+            "ipm_eval/loop/closed_loop.py",
             "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from grainsim import cli\n",
-            "ipm_eval.loop -> grainsim.cli",
+            "ipm_eval.loop.closed_loop -> grainsim.cli",
         ),
         ("render/raster.py", "from ..sensors import camera\n", "render.raster -> sensors.camera"),
     ],
@@ -169,26 +207,45 @@ def test_checker_catches_an_upward_import(tmp_path, rel, text, expected) -> None
     sources = {
         "render/raster.py": "",
         "sensors/camera.py": "",
-        "ipm_eval/metrics.py": "x = 1\n",
+        "ipm_eval/metrics/errors.py": "x = 1\n",
         "grainsim/cli.py": "",
         "scenes/world.py": "",
-        "ipm_eval/loop.py": "",
+        "ipm_eval/loop/closed_loop.py": "",
     }
     sources[rel] = text
     root = _scratch_tree(tmp_path, sources)
     assert upward_imports(root) == [expected]
 
 
+def test_checker_follows_the_package_init_an_import_runs(tmp_path) -> None:
+    root = _scratch_tree(
+        tmp_path,
+        {
+            "ipm_eval/control/movement.py": "from ipm_eval.perception import message\n",
+            "ipm_eval/perception/__init__.py": "from ipm_eval.perception import stereo\n",
+            "ipm_eval/perception/message.py": "",
+            "ipm_eval/perception/stereo.py": "import render.raster\n",
+            "render/raster.py": "",
+        },
+    )
+    assert headless_violations(root) == [
+        "ipm_eval.control.movement -> ipm_eval.perception -> ipm_eval.perception.stereo"
+        " -> render.raster"
+    ]
+
+
 def test_checker_catches_render_reached_through_another_module(tmp_path) -> None:
     root = _scratch_tree(
         tmp_path,
         {
-            "ipm_eval/fusion.py": "from ipm_eval import helpers\n",
+            "ipm_eval/fusion/estimator.py": "from ipm_eval import helpers\n",
             "ipm_eval/helpers.py": "import sensors.stereo\n",
             "sensors/stereo.py": "",
-            "ipm_eval/movement.py": "import numpy\nfrom scenes import specs\n",
+            "ipm_eval/control/movement.py": "import numpy\nfrom scenes import specs\n",
             "scenes/specs.py": "",
         },
     )
-    assert headless_violations(root) == ["ipm_eval.fusion -> ipm_eval.helpers -> sensors.stereo"]
+    assert headless_violations(root) == [
+        "ipm_eval.fusion.estimator -> ipm_eval.helpers -> sensors.stereo"
+    ]
     assert upward_imports(root) == []

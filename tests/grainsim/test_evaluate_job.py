@@ -22,8 +22,8 @@ from grainsim.evaluate_job import (
     summarise,
 )
 from grainsim.score_job import score_frame
-from ipm_eval.ipm_output import HEIGHT_STEP_M, IPMOutput
-from ipm_eval.metrics import confidently_wrong
+from ipm_eval.metrics.errors import confidently_wrong
+from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, IPMOutput
 from scenes import load_scenario
 
 #: The issue's bounds on the dusty and night frames.

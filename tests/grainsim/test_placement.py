@@ -275,7 +275,7 @@ def _flat_world(tmp_path: Path, *, auger_away: bool, level_m: float = 0.9) -> Wo
 
 
 def _view(world: WorldState, pitch_deg: float, mount: MountSpec | None = None) -> Visibility:
-    from ipm_eval.stereo_ipm import StereoIPM
+    from ipm_eval.perception.stereo_ipm import StereoIPM
     from scenes.world import CameraSpec
     from sensors.capture import StereoCapturer, frame_rng
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ipm_eval.fill_strategy import (
+from ipm_eval.control.fill_strategy import (
     FillController,
     FillStrategyConfig,
     row_metrics,

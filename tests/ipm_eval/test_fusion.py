@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ipm_eval.fusion import (
+from ipm_eval.fusion.estimator import (
     FusionConfig,
     FusionEstimator,
     GrowthFit,
@@ -20,15 +20,15 @@ from ipm_eval.fusion import (
     fit_growth_rate,
     flow_confidence,
 )
-from ipm_eval.fusion_profile import (
+from ipm_eval.fusion.profile import (
     find_peaks,
     initial_profile,
     ipm_cell_centres,
     ipm_floor_m,
     pile_envelope,
 )
-from ipm_eval.ipm_output import HEIGHT_STEP_M, IPMOutput, IPMStatus, impact_cell_of
-from ipm_eval.metrics import neighbourhood_mae
+from ipm_eval.metrics.errors import neighbourhood_mae
+from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, IPMOutput, IPMStatus, impact_cell_of
 from scenes import CartSpec, GrainFillModel, GrainSpec, Heightmap
 from scenes.heightmap import IPM_GRID_SHAPE
 

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ipm_eval.loop import run_loop
+from ipm_eval.loop.closed_loop import run_loop
 from scenes import load_scenario
 
 pytestmark = pytest.mark.slow

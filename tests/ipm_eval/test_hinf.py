@@ -13,7 +13,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from ipm_eval.hinf import (
+from ipm_eval.control.hinf import (
     EFFORT_WEIGHT,
     PERFORMANCE_WEIGHT,
     REGENERATE_COMMAND,

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ipm_eval.ipm_output import (
+from ipm_eval.perception.ipm_output import (
     HEIGHT_STEP_M,
     IPMOutput,
     impact_cell_of,

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ipm_eval.lidar_benchmark import (
+from ipm_eval.perception.lidar_benchmark import (
     benchmark_heightmap,
     calibrate_ground,
     extract_heightmap,

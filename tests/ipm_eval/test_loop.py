@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipm_eval.loop import run_loop
+from ipm_eval.loop.closed_loop import run_loop
 from scenes import load_scenario
 from scenes.operation import ControllerSpec, PerceptionSpec
 
@@ -194,7 +194,7 @@ class _Shifted:
     sensors = ("truth",)
 
     def observe(self, frame):
-        from ipm_eval.ipm_output import IPMOutput
+        from ipm_eval.perception.ipm_output import IPMOutput
 
         out = IPMOutput.from_heightmap(
             frame.truth, frame.cart, "active", frame.t_s, frame.truth_impact_xy_m
@@ -223,7 +223,7 @@ def test_plugin_perception_drives_the_controller(tmp_path: Path) -> None:
 
 
 def test_bad_plugins_are_refused_with_one_line() -> None:
-    from ipm_eval.perception import PerceptionError, make_perception
+    from ipm_eval.perception.sources import PerceptionError, make_perception
 
     s = load_scenario("scenario_a")
     for source, match in (

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ipm_eval.metrics import (
+from ipm_eval.metrics.errors import (
     NMAD_SCALE,
     bad_n,
     d1_all,

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ipm_eval.movement import (
+from ipm_eval.control.movement import (
     BootGeometry,
     ClosedLoopMovement,
     CommandedLocationEstimator,

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ipm_eval.ipm_output import HEIGHT_STEP_M, IPMOutput
-from ipm_eval.metrics import heightmap_errors
-from ipm_eval.stereo_ipm import (
+from ipm_eval.metrics.errors import heightmap_errors
+from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, IPMOutput
+from ipm_eval.perception.stereo_ipm import (
     SGBMConfig,
     StereoIPM,
     StereoIPMResult,
@@ -376,7 +376,7 @@ def test_arguments_are_checked(half_full) -> None:
 def test_opening_polygon_matches_the_per_pixel_rays_up_to_its_outline(unloading) -> None:
     """The filled projection of the rim rectangle and the per-pixel ray test agree except
     on pixels within two pixels of the outline (the rasterised polygon's corners)."""
-    from ipm_eval.stereo_ipm import _opening_by_rays
+    from ipm_eval.perception.stereo_ipm import _opening_by_rays
 
     world, rig, _, _ = unloading
     T = np.linalg.inv(world.T_world_cart) @ rig.left.T_world_cam
@@ -393,7 +393,7 @@ def test_opening_polygon_matches_the_per_pixel_rays_up_to_its_outline(unloading)
 
 
 def test_prism_points_equal_the_numpy_back_projection() -> None:
-    from ipm_eval.stereo_kernel import prism_points
+    from ipm_eval.perception.stereo_kernel import prism_points
 
     rng = np.random.default_rng(3)
     H, W = 40, 60
@@ -447,7 +447,7 @@ def test_prism_points_equal_the_numpy_back_projection() -> None:
 
 
 def test_banded_cell_median_equals_a_sort_per_cell() -> None:
-    from ipm_eval.stereo_kernel import banded_cell_median
+    from ipm_eval.perception.stereo_kernel import banded_cell_median
 
     rng = np.random.default_rng(4)
     n_cells = 50
@@ -466,8 +466,8 @@ def test_banded_cell_median_equals_a_sort_per_cell() -> None:
 def test_impact_cell_from_the_vehicle_state_matches_the_truth(unloading) -> None:
     """With the auger state, the impact cell is where the trajectory meets the measured
     surface: the true impact's cell (the fill model's, on its own surface)."""
-    from ipm_eval.ipm_output import impact_cell_of
-    from ipm_eval.stereo_ipm import StreamState
+    from ipm_eval.perception.ipm_output import impact_cell_of
+    from ipm_eval.perception.stereo_ipm import StreamState
 
     world, rig, left, right = unloading
     stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, True)

@@ -98,7 +98,7 @@ def test_a_window_capture_forms_the_whole_captures_pixels(roi: str) -> None:
     whole capture's inside it, at the same exposures, and are 0 outside; with the cart
     meter only the window and the meter's region are rendered (the truth layers say so),
     with the full-frame meter everything is."""
-    from ipm_eval.stereo_ipm import StereoIPM
+    from ipm_eval.perception.stereo_ipm import StereoIPM
 
     s = scenes.load_scenario("scenario_a")
     spec = sized(s.camera(s.perception.camera), 320, 180)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from ipm_eval.loop import LoopResult
+    from ipm_eval.loop.closed_loop import LoopResult
 
 
 def _floats(values: list) -> np.ndarray:

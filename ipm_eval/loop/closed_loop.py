@@ -7,7 +7,7 @@ Every perception tick (``scenario.perception.rate_hz``, seed 5 Hz):
    relative position (so the boot's place over the cart), the auger's flow.
 2. GNSS (:class:`scenes.GnssPair`) measures the boot's position over the cart, as the
    unloading controller knows it (Eq. 5.1-5.4).
-3. Only what the perception asks for is produced (:mod:`ipm_eval.perception`): a formed
+3. Only what the perception asks for is produced (:mod:`ipm_eval.perception.sources`): a formed
    stereo pair (only the window of it the perception reads, when it says), a LiDAR scan,
    or the truth; inside an outage window nothing is produced and the IPM reports
    ``not_ready``. Rendered sensors sense the next tick in a worker thread while this one
@@ -41,12 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from ipm_eval.fill_strategy import FillController, FillStrategyConfig, row_metrics
-from ipm_eval.ipm_output import IPMOutput, impact_cell_of
-from ipm_eval.metrics import neighbourhood_mae
-from ipm_eval.movement import BootGeometry, ClosedLoopMovement, OpenLoopMovement
-from ipm_eval.perception import Perception, PerceptionFrame, make_perception
-from ipm_eval.records import csv_cell, json_ready
+from ipm_eval.control.fill_strategy import FillController, FillStrategyConfig, row_metrics
+from ipm_eval.control.movement import BootGeometry, ClosedLoopMovement, OpenLoopMovement
+from ipm_eval.metrics.errors import neighbourhood_mae
+from ipm_eval.metrics.records import csv_cell, json_ready
+from ipm_eval.perception.ipm_output import IPMOutput, impact_cell_of
+from ipm_eval.perception.sources import Perception, PerceptionFrame, make_perception
 from scenes.constants import BUSHEL_M3
 from scenes.gnss import AntennaState, GnssPair
 from scenes.heightmap import IPM_GRID_SHAPE
@@ -102,7 +102,7 @@ class LoopResult:
             for k in range(n):
                 writer.writerow([csv_cell(self.series[c][k], 6) for c in SERIES_COLUMNS])
         written.append(path)
-        from ipm_eval.loop_figures import write_figures
+        from ipm_eval.loop.figures import write_figures
 
         written += write_figures(out, self)
         return written
@@ -148,7 +148,7 @@ def run_loop(
     with the time after every tick (progress). ``recorder``: an object with
     ``log_tick(t_s, world, obs, estimate, frame)`` (a rerun recording), or None.
     ``full_frames``: form every pixel of the stereo images even when the perception
-    reads only a window of them (``stereo_window``, :mod:`ipm_eval.perception`) — the
+    reads only a window of them (``stereo_window``, :mod:`ipm_eval.perception.sources`) — the
     same result, slower; always so with a recorder, whose recording shows the images.
     ``sense_ahead``: render and sense tick k + 1 in a worker thread while tick k is
     perceived and controlled, on the guess that the command stays (dropped when it does
@@ -189,7 +189,7 @@ def run_loop(
 
     fusion = model_only = None
     if fused:
-        from ipm_eval.fusion import FusionEstimator, ModelOnlyEstimator
+        from ipm_eval.fusion.estimator import FusionEstimator, ModelOnlyEstimator
 
         flow0 = flow_m3s * (1.0 + spec.flow_estimate_bias)
         kwargs: dict[str, Any] = {"exit_velocity_mps": tuple(float(v) for v in exit_v)}
@@ -215,7 +215,7 @@ def run_loop(
     last_obs: IPMOutput | None = None
     last_fused = last_model = None
     stage_s = dict.fromkeys(("sensors", "perception", "fusion_and_control", "plant"), 0.0)
-    from ipm_eval.stereo_ipm import StreamState
+    from ipm_eval.perception.stereo_ipm import StreamState
     from sensors.capture import frame_rng
 
     def sense(k: int, plant: _Plant, auger_on: bool, plant_s: float = 0.0) -> _Tick:

@@ -53,8 +53,8 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from ipm_eval.ipm_output import IPMOutput, IPMStatus
-from ipm_eval.stereo_kernel import banded_cell_median, prism_points
+from ipm_eval.perception.ipm_output import IPMOutput, IPMStatus
+from ipm_eval.perception.stereo_kernel import banded_cell_median, prism_points
 from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
 from scenes.specs import CartSpec
 from scenes.trajectory import stream_impact

@@ -19,8 +19,8 @@ tuned until the seed's closed-loop figures hold, see :data:`PERFORMANCE_WEIGHT` 
 
 Synthesis needs slycot (GPL, the optional ``synthesis`` extra), so it is imported only
 inside the child process that :func:`synthesise` starts. The controller is shipped as data
-(``ipm_eval/data/hinf_small_nudge.json``); :func:`hinf_controller` reads it and needs only
-python-control. Regenerate the file with ``python -m ipm_eval.hinf --write``.
+(``ipm_eval/control/data/hinf_small_nudge.json``); :func:`hinf_controller` reads it and needs only
+python-control. Regenerate the file with ``python -m ipm_eval.control.hinf --write``.
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ FAST_POLE_LIMIT_RAD_S = 1e4
 DATA_FILE = "hinf_small_nudge.json"
 
 #: The command that regenerates :data:`DATA_FILE`.
-REGENERATE_COMMAND = "python -m ipm_eval.hinf --write"
+REGENERATE_COMMAND = "python -m ipm_eval.control.hinf --write"
 
 #: Format tag of the JSON document.
 _FORMAT = "grainsim.hinf_controller"
@@ -286,7 +286,7 @@ def design_document(result: SynthesisResult) -> dict[str, Any]:
 
 def data_path() -> Path:
     """Path of the shipped controller JSON inside the installed package."""
-    return Path(str(resources.files("ipm_eval") / "data" / DATA_FILE))
+    return Path(str(resources.files("ipm_eval.control") / "data" / DATA_FILE))
 
 
 def write_design(path: Path | None = None, *, time_limit_s: float = SYNTHESIS_TIME_LIMIT_S) -> Path:
@@ -322,8 +322,8 @@ def hinf_controller(path: Path | None = None) -> ct.StateSpace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m ipm_eval.hinf --write [PATH]``: re-synthesise and write the JSON."""
-    parser = argparse.ArgumentParser(prog="python -m ipm_eval.hinf", description=__doc__)
+    """``python -m ipm_eval.control.hinf --write [PATH]``: re-synthesise and write the JSON."""
+    parser = argparse.ArgumentParser(prog="python -m ipm_eval.control.hinf", description=__doc__)
     parser.add_argument("--write", action="store_true", help="synthesise and write the JSON")
     parser.add_argument("--out", type=Path, default=None, help="target path (default: package)")
     parser.add_argument("--time-limit", type=float, default=SYNTHESIS_TIME_LIMIT_S)

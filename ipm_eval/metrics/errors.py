@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ipm_eval.records import json_ready
+from ipm_eval.metrics.records import json_ready
 
 #: NMAD scale: 1.4826 · median|e − median e| estimates σ for normal errors (DEM accuracy
 #: convention, Höhle & Höhle 2009).

@@ -62,7 +62,7 @@ METRICS: tuple[str, ...] = ("mean", "edge")
 FIRST_PASS_DROP_M = 0.25
 
 #: A full row turns not full again only this far below its target, m (chosen: one IPM
-#: height step, ipm_eval.ipm_output.HEIGHT_STEP_M).
+#: height step, ipm_eval.perception.ipm_output.HEIGHT_STEP_M).
 FULL_HYSTERESIS_M = 0.05
 
 #: Allowed targets, m relative to the near rim (chosen: a cart is at most 6 m deep, see

@@ -2,7 +2,7 @@
 
 A perception system gets a :class:`PerceptionFrame` every perception tick — the sensor
 data it asked for plus the vehicle state the real IPM receives over Ethernet — and
-answers with an :class:`~ipm_eval.ipm_output.IPMOutput`. Its ``sensors`` attribute names
+answers with an :class:`~ipm_eval.perception.ipm_output.IPMOutput`. Its ``sensors`` attribute names
 what the loop must produce for it (``"stereo"``, ``"lidar"``, ``"truth"``), so nothing
 else is rendered: with ``ground_truth`` nothing is rendered at all.
 
@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ipm_eval.ipm_output import IPMOutput
+from ipm_eval.perception.ipm_output import IPMOutput
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec
 
 if TYPE_CHECKING:
-    from ipm_eval.stereo_ipm import StreamState
+    from ipm_eval.perception.stereo_ipm import StreamState
     from scenes.scenario import Scenario
     from sensors.capture import StereoCapture
     from sensors.stereo import StereoCamera
@@ -105,12 +105,12 @@ class GroundTruthPerception:
 
 
 class StereoPerception:
-    """The reference stereo-SGBM IPM (:class:`ipm_eval.stereo_ipm.StereoIPM`)."""
+    """The reference stereo-SGBM IPM (:class:`ipm_eval.perception.stereo_ipm.StereoIPM`)."""
 
     sensors: tuple[str, ...] = ("stereo",)
 
     def __init__(self, ipm: Any | None = None) -> None:
-        from ipm_eval.stereo_ipm import StereoIPM
+        from ipm_eval.perception.stereo_ipm import StereoIPM
 
         self.ipm = StereoIPM() if ipm is None else ipm
 
@@ -144,8 +144,8 @@ class LidarBenchmarkPerception:
     sensors: tuple[str, ...] = ("lidar",)
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
-        from ipm_eval.lidar_benchmark import extract_heightmap
-        from ipm_eval.stereo_ipm import measured_impact_xy
+        from ipm_eval.perception.lidar_benchmark import extract_heightmap
+        from ipm_eval.perception.stereo_ipm import measured_impact_xy
 
         if frame.lidar_points_cart is None:
             raise ValueError("LiDAR perception needs frame.lidar_points_cart")

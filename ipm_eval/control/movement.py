@@ -17,7 +17,7 @@ Two movement controllers share one interface (:class:`MovementController`):
 * :class:`OpenLoopMovement` (Fig. 4.1): the nudge handler commands nudges so that the
   commanded position — estimated by counting nudges from the home point, Eq. 5.5 — is as
   close as possible to the desired one; the measured position is not used.
-* :class:`ClosedLoopMovement` (Fig. 4.2): the H∞ controller of :mod:`ipm_eval.hinf`,
+* :class:`ClosedLoopMovement` (Fig. 4.2): the H∞ controller of :mod:`ipm_eval.control.hinf`,
   discretised with Tustin's method (bilinear; it keeps the controller's stability and its
   frequency response near the crossover) at the control rate (default 5 Hz), acts on the
   tracking error; its output u, the adjusted desired location, goes through the same
@@ -47,7 +47,7 @@ from typing import Literal, Protocol
 import control as ct
 import numpy as np
 
-from ipm_eval.hinf import hinf_controller
+from ipm_eval.control.hinf import hinf_controller
 from scenes.constants import NUDGE_M
 from scenes.machine_sync import commanded_location_estimate
 
@@ -194,7 +194,7 @@ class ClosedLoopMovement:
     ----------
     geometry : BootGeometry
     controller : continuous SISO ``control.StateSpace`` K (default: the shipped H∞ design
-        :func:`ipm_eval.hinf.hinf_controller`).
+        :func:`ipm_eval.control.hinf.hinf_controller`).
     rate_hz : control rate, Hz (> 0). Calls of :meth:`step` between ticks return 0.
     method : ``"tustin"`` (default) or ``"zoh"`` discretisation of K.
     deadband_m : the controller is held while |e| <= this, m, >= 0 (default half a nudge).

@@ -1,5 +1,5 @@
-"""Compiled inner loops of the reference IPM (``ipm_eval.stereo_ipm``): disparity pixels →
-cart-frame points in the interior prism, and the per-cell robust height.
+"""Compiled inner loops of the reference IPM (``ipm_eval.perception.stereo_ipm``):
+disparity pixels → cart-frame points in the interior prism, and the per-cell robust height.
 
 Each is one pass over its input with no temporaries the size of the image, so the
 extractor costs little beside ``StereoSGBM.compute`` itself (the benchmark's target).

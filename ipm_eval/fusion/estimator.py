@@ -4,7 +4,7 @@ The grain fill model (:class:`scenes.GrainFillModel`) is the predictor: it is st
 each perception update with the auger boot position in the cart frame and, while the auger
 is on, the current flow estimate. Perception corrects it in three ways (seed Fig. 6.3):
 
-1. **Initial profile** (section 6.2.1, :mod:`ipm_eval.fusion_profile`): the first active
+1. **Initial profile** (section 6.2.1, :mod:`ipm_eval.fusion.profile`): the first active
    frame with at least one visible cell is completed with Eq. 6.1–6.4 and becomes the
    model's surface. Until the auger first turns on, each further active frame does the
    same (the seed takes the initial geometry from the reliable auger-off measurement).
@@ -71,8 +71,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from ipm_eval.fusion_profile import InitialProfile, initial_profile, ipm_floor_m
-from ipm_eval.ipm_output import IPMOutput, impact_cell_of
+from ipm_eval.fusion.profile import InitialProfile, initial_profile, ipm_floor_m
+from ipm_eval.perception.ipm_output import IPMOutput, impact_cell_of
 from scenes.constants import FILL_CELL_M
 from scenes.fill_model import CELL_RANGE_M, GrainFillModel
 from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
