@@ -252,7 +252,7 @@ def _key(row: dict[str, Any]) -> tuple:
 def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
     import cv2
 
-    from ipm_eval.perception.stereo_ipm import SGBMConfig
+    from ipm_eval.perception.disparity import SGBMConfig
 
     worlds = _worlds(quick)
     repeats = QUICK_REPEATS if quick else REPEATS

@@ -16,7 +16,6 @@ names the file, the key path, the value and what is allowed.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import types
 import typing
 from collections.abc import Mapping
@@ -31,6 +30,7 @@ from scenes.fill_model import CELL_RANGE_M, GrainFillModel
 from scenes.heightmap import Heightmap
 from scenes.operation import ControllerSpec, PerceptionSpec
 from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec, bounds
+from scenes.suggest import did_you_mean
 from scenes.unload import AugerPath
 from scenes.world import (
     CameraSpec,
@@ -109,8 +109,7 @@ class Scenario:
             if cam.name == name:
                 return cam
         names = [c.name for c in self.cameras]
-        hint = difflib.get_close_matches(name, names, n=1)
-        did = f"; did you mean {hint[0]!r}?" if hint else ""
+        did = did_you_mean(name, names)
         raise ScenarioError(
             f"{self.source or '<scenario>'}: no camera named {name!r} "
             f"(cameras: {', '.join(names)}){did}"
@@ -221,8 +220,7 @@ def _resolve_path(path_or_name: str | Path) -> Path:
     if candidate.is_file():
         return candidate
     names = preset_names()
-    hint = difflib.get_close_matches(name, names, n=1)
-    did = f"; did you mean {hint[0]!r}?" if hint else ""
+    did = did_you_mean(name, names)
     raise ScenarioError(
         f"{name}: neither a scenario file nor a scenario preset (presets: {', '.join(names)}){did}"
     )
@@ -275,8 +273,7 @@ def _deep_copy(value: Any) -> Any:
 def _preset_section(section: str, name: Any, where: str, source: str) -> tuple[dict, str]:
     names = preset_names(section)
     if not isinstance(name, str) or name not in names:
-        hint = difflib.get_close_matches(str(name), names, n=1)
-        did = f"; did you mean {hint[0]!r}?" if hint else ""
+        did = did_you_mean(name, names)
         raise ScenarioError(
             f"{source}: {where} = {name!r}: unknown {section} preset "
             f"(allowed: {', '.join(names)}){did}"
@@ -363,8 +360,7 @@ def _build(cls: type, raw: Any, prefix: str, merged: _Merged) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.metadata.get("in_file", True)}
     for key in raw:
         if key not in fields:
-            hint = difflib.get_close_matches(str(key), list(fields), n=1)
-            did = f"; did you mean {hint[0]!r}?" if hint else ""
+            did = did_you_mean(key, fields)
             allowed = ", ".join(fields)
             _fail(merged, f"{prefix}{key}", raw[key], f"unknown key (allowed: {allowed}){did}")
     values: dict[str, Any] = {}
@@ -384,8 +380,7 @@ def _convert(tp: Any, value: Any, f: dataclasses.Field, key_path: str, merged: _
     if origin is Literal:
         choices = typing.get_args(tp)
         if value not in choices:
-            hint = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1)
-            did = f"; did you mean {hint[0]!r}?" if hint else ""
+            did = did_you_mean(value, choices)
             _fail(merged, key_path, value, f"must be one of {', '.join(map(str, choices))}{did}")
         return value
     if origin in (typing.Union, types.UnionType):

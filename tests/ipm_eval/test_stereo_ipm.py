@@ -14,15 +14,14 @@ import numpy as np
 import pytest
 
 from ipm_eval.metrics.errors import heightmap_errors
-from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, IPMOutput
-from ipm_eval.perception.stereo_ipm import (
+from ipm_eval.perception.disparity import (
     SGBMConfig,
-    StereoIPM,
-    StereoIPMResult,
     disparity_from_raw,
     disparity_px,
     sgbm_window,
 )
+from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, IPMOutput
+from ipm_eval.perception.stereo_ipm import StereoIPM, StereoIPMResult
 from scenes.heightmap import IPM_GRID_SHAPE
 
 #: The issue's targets: MAE over seen cells, m, and coverage of the cart's cells.
