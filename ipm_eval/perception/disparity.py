@@ -159,9 +159,27 @@ def disparity_px(left_grey: np.ndarray, right_grey: np.ndarray, config: SGBMConf
     """SGBM disparity of the left image.
 
     left_grey, right_grey: (H, W) uint8 rectified images. Returns (H, W) float32 px, NaN
-    where invalid (SGBM's (minDisparity − 1)·16, the leftmost columns, d ≤ 0).
+    where invalid (SGBM's (minDisparity − 1)·16, the leftmost columns, d ≤ 0). Raises
+    ValueError when the images are no wider than :func:`blind_columns` (OpenCV's SGBM
+    cannot run on them: it fails to allocate).
     """
+    check_matchable_width(np.shape(left_grey)[1], config, "left_grey")
     return disparity_from_raw(config.matcher().compute(left_grey, right_grey), config)
+
+
+def matchable(width_px: int, config: SGBMConfig) -> bool:
+    """True when SGBM can run on images ``width_px`` wide: wider than the
+    :func:`blind_columns` it cannot match (narrower input makes OpenCV fail to allocate)."""
+    return width_px > blind_columns(config)
+
+
+def check_matchable_width(width_px: int, config: SGBMConfig, name: str) -> None:
+    """Raise ValueError unless :func:`matchable`."""
+    if not matchable(width_px, config):
+        raise ValueError(
+            f"{name} is {width_px} px wide: SGBM needs more than min_disparity + "
+            f"num_disparities = {blind_columns(config)} px"
+        )
 
 
 def disparity_from_raw(raw: np.ndarray, config: SGBMConfig) -> np.ndarray:

@@ -40,8 +40,10 @@ Pipeline of :meth:`StereoIPM.process`:
    rim-relative and quantises it to 5 cm.
 
 Status ``not_ready`` also when the share of the opening's pixels with a valid disparity
-is below ``min_valid_share`` (textureless, all-invalid disparity) or no cell is seen. The
-call never raises on such images, and heights are finite exactly where the mask is True.
+is below ``min_valid_share`` (textureless, all-invalid disparity), when no cell is seen,
+and when SGBM's window is no wider than the columns it cannot match (reason
+``narrower_than_search_range``: images of 128 px or less with the default 128
+disparities, where OpenCV's SGBM fails to allocate). The call never raises on such images, and heights are finite exactly where the mask is True.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ from ipm_eval.perception.disparity import (
     blind_columns,
     check_u8,
     disparity_from_raw,
+    matchable,
     sgbm_window,
     textured_within,
 )
@@ -318,6 +321,13 @@ class StereoIPM:
         window = sgbm_window(opening, self.config)
         if window is None:
             return StereoIPMResult(empty, "out_of_view", 0.0, 0)
+        if not matchable(stereo.width, self.config):
+            return StereoIPMResult(empty, "narrower_than_search_range", 0.0, 0)
+        if not matchable(window[1].stop - window[1].start, self.config):
+            # Only when the window starts at the image's left edge (else it spans the blind
+            # columns and more), so every pixel of the opening lies in the columns SGBM
+            # cannot match: no valid disparity, as on the whole image.
+            return StereoIPMResult(empty, "few_valid_disparities", 0.0, 0)
         # Everything below reads only the window (SGBM's, which holds the opening and the
         # texture filter's reach): the grey pair, the opening, the disparity.
         left = as_grey(left_u8[window], "left_u8")
@@ -423,7 +433,15 @@ def _opening_by_rays(stereo: StereoCamera, T_cart_left: np.ndarray, cart: CartSp
 
 
 #: Why a frame got its status.
-Reason = Literal["ok", "out_of_view", "dark", "saturated", "few_valid_disparities", "no_cell_seen"]
+Reason = Literal[
+    "ok",
+    "out_of_view",
+    "narrower_than_search_range",
+    "dark",
+    "saturated",
+    "few_valid_disparities",
+    "no_cell_seen",
+]
 
 
 @dataclass(frozen=True, eq=False)

@@ -107,14 +107,19 @@ def test_cell_statistic_ignores_a_stream_above_the_surface() -> None:
 
 def _frame(scenario, t_s: float):
     """(world, stereo rig, left image, right image) of ``scenario`` at ``t_s``."""
-    from render import Rasterizer, build_scene
-    from sensors.imaging import form_image
-    from sensors.stereo import StereoCamera
-
     world = scenario.world_at(t_s)
     spec = scenario.camera("ipm")
     assert (spec.width_px, spec.height_px, spec.baseline_m) == (1280, 720, 0.20)
     assert scenario.lighting.kind == "day"
+    return _formed(world, spec)
+
+
+def _formed(world, spec):
+    """(world, stereo rig, left image, right image) of camera ``spec`` in ``world``."""
+    from render import Rasterizer, build_scene
+    from sensors.imaging import form_image
+    from sensors.stereo import StereoCamera
+
     rig = StereoCamera.from_spec(spec, world)
     scene = build_scene(world, [rig.left, rig.right])
     raster = Rasterizer()
@@ -496,4 +501,73 @@ def test_empty_cart_is_not_ready() -> None:
     res = StereoIPM().analyse(cap.left, cap.right, cap.rig, world.T_world_cart, world.cart, 0.0)
     assert res.reason == "few_valid_disparities"
     assert res.output.status == "not_ready"
+    _assert_no_stray_nan(res.output)
+
+
+# -- images narrower than SGBM's search range ------------------------------------------------
+
+
+def _frame_at(width_px: int, height_px: int):
+    """The default scenario's first frame with the IPM camera at ``width_px`` × ``height_px``."""
+    import dataclasses
+
+    import scenes
+
+    s = scenes.load_scenario("default")
+    cams = [
+        dataclasses.replace(c, width_px=width_px, height_px=height_px) if c.name == "ipm" else c
+        for c in s.cameras
+    ]
+    s = dataclasses.replace(s, cameras=cams)
+    world = s.world_at(0.0)
+    spec = s.camera("ipm")
+    assert (spec.width_px, spec.height_px) == (width_px, height_px)
+    return _formed(world, spec)
+
+
+@pytest.mark.parametrize("width_px", [8, 64, 128])
+def test_images_no_wider_than_the_search_range_are_not_ready(width_px: int) -> None:
+    """OpenCV's SGBM fails to allocate on images no wider than min_disparity +
+    num_disparities (128 px by default): the IPM says so instead of crashing."""
+    world, rig, left, right = _frame_at(width_px, max(2, width_px * 9 // 16))
+    res = _analyse(StereoIPM(), world, rig, left, right)
+    assert res.reason == "narrower_than_search_range"
+    assert res.output.status == "not_ready"
+    _assert_no_stray_nan(res.output)
+
+
+def test_the_narrowest_matchable_image_runs() -> None:
+    """One column wider than the search range, SGBM runs (whatever it finds there)."""
+    world, rig, left, right = _frame_at(129, 72)
+    res = _analyse(StereoIPM(), world, rig, left, right)
+    assert res.reason != "narrower_than_search_range"
+    _assert_no_stray_nan(res.output)
+
+
+def test_disparity_of_a_too_narrow_pair_is_a_clear_error() -> None:
+    grey = np.zeros((72, 128), dtype=np.uint8)
+    with pytest.raises(ValueError, match=r"128 px wide: SGBM needs more than .* = 128 px"):
+        disparity_px(grey, grey, SGBMConfig())
+    assert disparity_px(
+        np.zeros((72, 129), np.uint8), np.zeros((72, 129), np.uint8), SGBMConfig()
+    ).shape == (72, 129)
+
+
+def test_an_opening_within_the_blind_columns_has_no_valid_disparity(half_full) -> None:
+    """A cart 9.75 m behind where it is shows its opening only in the leftmost 30 columns,
+    all of which SGBM cannot match: no valid disparity (as on the whole image), no crash on
+    a window narrower than the search range."""
+    world, rig, left, right = half_full
+    T = world.T_world_cart.copy()
+    T[0, 3] -= 9.75
+    ipm = StereoIPM()
+    window = ipm.window(rig, T, world.cart)
+    assert window is not None
+    assert (window[1].start, window[1].stop <= 128) == (0, True)
+    res = _analyse(ipm, world, rig, left, right, T_world_cart=T)
+    assert (res.reason, res.valid_share, res.output.status) == (
+        "few_valid_disparities",
+        0.0,
+        "not_ready",
+    )
     _assert_no_stray_nan(res.output)
