@@ -3,12 +3,13 @@
 The default scenario at t = 100 s (auger pouring into the Parker 1348) seen by its
 ``benchmark`` LiDAR (an Ouster OS0-64 on the cart, seed section 3.1.4; 64 × 1024 =
 65,536 beams). The scene's meshes are built once (nothing culled) and shared. Each method
-scans it clean (``ideal=True``: the figures are the methods', not the noise's):
+scans it clean (``ideal=True``: the figures are the methods', not the noise's), the
+method chosen by the renderer the scan is given (``sensors.lidar``):
 
-* ``raycast``: every beam cast exactly through ``render.raycast.Raycaster``; the
-  reference the others are held to.
-* ``depth_images``: the seed's four steps through ``render.raster.Rasterizer``, for each
-  of 8-bit colour-packed (Eq. 3.20-3.22, α = 10 m) and float depth, nearest and bilinear
+* ``raycast``: a ``render.raycast.Raycaster``, every beam cast exactly; the reference the
+  others are held to.
+* ``depth_images``: a ``render.raster.Rasterizer``, the seed's four steps, for each of
+  8-bit colour-packed (Eq. 3.20-3.22, α = 10 m) and float depth, nearest and bilinear
   sampling, at two virtual-camera resolutions (:data:`PX_PER_DEG`).
 
 Figures per method: points per second (beams / wall time of one warm scan, best of
@@ -31,6 +32,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from benchmark.__main__ import Reporter
+    from render.depth import DepthRenderer
 
 #: The scene: the default scenario at this time, s (auger pouring, as ``benchmark render``).
 SCENE_TIME_S = 100.0
@@ -90,18 +92,10 @@ def run(quick: bool = False, reporter: Reporter | None = None) -> dict[str, Any]
     repeats = QUICK_REPEATS if quick else REPEATS
     n_points = lidar.spec.points_per_revolution
 
-    def scan(method: str, options: Any = None) -> Any:
-        return lidar.scan(
-            world,
-            method,  # type: ignore[arg-type]
-            ideal=True,
-            scene=scene,
-            options=options,
-            rasterizer=rasterizer,
-            raycaster=raycaster,
-        )
+    def scan(renderer: DepthRenderer, options: Any = None) -> Any:
+        return lidar.scan(world, renderer=renderer, ideal=True, scene=scene, options=options)
 
-    seconds, reference = _best_time(lambda: scan("raycast"), repeats)
+    seconds, reference = _best_time(lambda: scan(raycaster), repeats)
     methods: list[dict[str, Any]] = [
         {
             "name": "raycast",
@@ -119,7 +113,7 @@ def run(quick: bool = False, reporter: Reporter | None = None) -> dict[str, Any]
                 options = DepthImageOptions(
                     encoding=encoding, sampling=sampling, px_per_deg=px_per_deg
                 )
-                seconds, cloud = _best_time(lambda o=options: scan("depth_images", o), repeats)
+                seconds, cloud = _best_time(lambda o=options: scan(rasterizer, o), repeats)
                 cameras = lidar.virtual_cameras(world, options)
                 pixels = sum(c.width * c.height for c in cameras)
                 methods.append(

@@ -1,9 +1,12 @@
 """Meshes of the unloading scene and offscreen rendering of a world state.
 
 ``Rasterizer`` (OpenGL on OSMesa) and ``Raycaster`` (Open3D) answer the same depth and
-label question for the same :class:`SceneGeometry`; neither imports the other.
+label question for the same :class:`SceneGeometry`, the :class:`DepthRenderer` contract
+of :mod:`render.depth`; neither imports the other. Only the raycaster casts arbitrary
+rays (:class:`RayCastingRenderer`).
 """
 
+from render.depth import DEPTH_OUTPUTS, DEPTH_RTOL, DepthRenderer, RayCastingRenderer
 from render.geometry import (
     LABEL_COLOURS,
     MATERIALS,
@@ -19,15 +22,19 @@ from render.raster import Rasterizer
 from render.raycast import Raycaster, RayHits
 
 __all__ = [
+    "DEPTH_OUTPUTS",
+    "DEPTH_RTOL",
     "LABEL_COLOURS",
     "MATERIALS",
     "CameraLike",
+    "DepthRenderer",
     "Label",
     "LightRig",
     "Material",
     "MeshPart",
     "MeshScene",
     "Rasterizer",
+    "RayCastingRenderer",
     "RayHits",
     "Raycaster",
     "SceneGeometry",

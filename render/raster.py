@@ -2,7 +2,9 @@
 
 :class:`Rasterizer` draws a :class:`~render.geometry.SceneGeometry` through OpenGL 3.3
 core on OSMesa (:mod:`render.gl_context`; no window, no pyrender) for any pinhole camera,
-lit by a :class:`~render.lights.LightRig` (from the world's lighting by default).
+lit by a :class:`~render.lights.LightRig` (from the world's lighting by default). For
+``"depth"`` and ``"labels"`` it is a :class:`render.depth.DepthRenderer`, interchangeable
+with :class:`render.raycast.Raycaster`.
 
 Formats
 -------
@@ -95,6 +97,7 @@ from render.lights import (
 )
 
 if TYPE_CHECKING:
+    from render.depth import DepthRenderer
     from scenes.world import WorldState
 
 #: Outputs :meth:`Rasterizer.render` can produce.
@@ -347,6 +350,10 @@ def _clip_filter(
 
 class Rasterizer:
     """OpenGL (OSMesa) renderer of colour, depth and labels for pinhole cameras.
+
+    A :class:`render.depth.DepthRenderer`: its ``"depth"`` and ``"labels"`` keep that
+    contract (camera z interpolated in float32, surfaces nearer than :data:`NEAR_M`
+    clipped).
 
     Parameters
     ----------
@@ -861,3 +868,8 @@ class Rasterizer:
         """Far plane: just beyond the scene box's farthest corner along the axis."""
         z = box_corners(box_rel) @ R_world_cam[:, 2]
         return max(float(z.max()) * FAR_MARGIN, 10.0 * NEAR_M, NEAR_M + 1.0)
+
+
+if TYPE_CHECKING:
+    # The depth renderer's contract, checked by mypy.
+    _DEPTH_RENDERER: type[DepthRenderer] = Rasterizer

@@ -1,9 +1,11 @@
 """Exact raycasting of a :class:`~render.geometry.SceneGeometry` with Open3D.
 
 The raycaster answers the same depth/label question as the rasterizer
-(:mod:`render.raster`) from the same meshes, one ray per pixel centre, and casts
-arbitrary rays for the LiDAR reference (:meth:`Raycaster.cast`). It is the ground truth
-the rasterizer is held to (``tests/render/test_raster_vs_raycast.py``).
+(:mod:`render.raster`) from the same meshes, one ray per pixel centre (both are a
+:class:`render.depth.DepthRenderer`), and casts arbitrary rays for the LiDAR reference
+(:meth:`Raycaster.cast`; a :class:`render.depth.RayCastingRenderer`). It is the ground
+truth the rasterizer is held to (``tests/render/test_raster_vs_raycast.py``,
+``tests/render/test_depth_renderers.py``).
 
 Open3D's ``RaycastingScene`` (Embree underneath) cannot update a mesh in place: a changed
 mesh means building a new scene, a BVH over every triangle. The raycaster builds one
@@ -34,11 +36,14 @@ import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from render.geometry import CameraLike, Label, MeshPart, SceneGeometry
+
+if TYPE_CHECKING:
+    from render.depth import RayCastingRenderer
 
 #: Outputs :meth:`Raycaster.render` can produce.
 SUPPORTED_OUTPUTS: tuple[str, ...] = ("depth", "labels")
@@ -157,7 +162,9 @@ def _check_rays(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray
 class Raycaster:
     """Exact depth and labels by casting rays against the scene's triangle meshes.
 
-    Interchangeable with ``render.raster.Rasterizer`` for ``"depth"`` and ``"labels"``.
+    A :class:`render.depth.RayCastingRenderer`: interchangeable with
+    ``render.raster.Rasterizer`` for ``"depth"`` and ``"labels"`` (both are a
+    :class:`render.depth.DepthRenderer`), and it casts arbitrary rays (:meth:`cast`).
 
     Parameters
     ----------
@@ -361,3 +368,8 @@ def _labels_of(scene: SceneGeometry, part_index: np.ndarray) -> np.ndarray:
     """(n,) uint8 label of each part index; Label.SKY for -1."""
     lut = np.array([int(Label.SKY)] + [int(p.label) for p in scene.parts], dtype=np.uint8)
     return lut[part_index + 1]
+
+
+if TYPE_CHECKING:
+    # The ray-casting renderer's contract, checked by mypy.
+    _RAY_CASTING_RENDERER: type[RayCastingRenderer] = Raycaster

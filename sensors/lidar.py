@@ -8,10 +8,11 @@ limits, range noise and dropout; :data:`LIDAR_PRESETS` holds the vendors' patter
 ``"depth_images"`` — the seed's four steps (section 3.3.3):
 
 1. Depth images from virtual pinhole cameras at the LiDAR's origin (the fewest with
-   sectors of at most 90°: 4 for 360°), rendered by :class:`render.raster.Rasterizer`
-   (depth and labels only). With ``encoding="8bit"`` each depth goes through the seed's
-   colour packing (Eq. 3.20-3.21, the renderer's inverse gamma simulated);
-   ``"float"`` skips it.
+   sectors of at most 90°: 4 for 360°), rendered by a :class:`render.depth.DepthRenderer`
+   (depth and labels only; :class:`render.raster.Rasterizer` as in the seed, or
+   :class:`render.raycast.Raycaster` for exact depth images). With ``encoding="8bit"``
+   each depth goes through the seed's colour packing (Eq. 3.20-3.21, the renderer's
+   inverse gamma simulated); ``"float"`` skips it.
 2. Decoding (Eq. 3.22) and back-projection (Eq. 3.23-3.24): a pixel (u, v) with depth Z
    is the point Z·((u − cx)/f, (v − cy)/f, 1) in the camera frame.
 3. Resampling at the LiDAR's angles (Eq. 3.25-3.26): a beam with unit direction
@@ -23,8 +24,20 @@ limits, range noise and dropout; :data:`LIDAR_PRESETS` holds the vendors' patter
 Steps 1-3 live in :mod:`sensors.depth_codec` (its docstring has the details,
 :class:`~sensors.depth_codec.DepthImageOptions` the knobs).
 
-``"raycast"`` — the same beams cast exactly through :class:`render.raycast.Raycaster`
-(all rays at once); the reference the benchmark holds ``"depth_images"`` to.
+``"raycast"`` — the same beams cast exactly by a :class:`render.depth.RayCastingRenderer`
+(:class:`render.raycast.Raycaster`, all rays at once); the reference the benchmark holds
+``"depth_images"`` to.
+
+Choosing the method. :meth:`Lidar.scan` takes the renderer as an object, and the
+renderer chooses: ``renderer=`` a ray-casting renderer (a Raycaster) scans by
+``"raycast"``, any other depth renderer (a Rasterizer) by ``"depth_images"``. A
+``method`` name given as well overrides the choice: ``"depth_images"`` with a Raycaster
+renders the depth images by raycasting, and ``"raycast"`` with a renderer that cannot
+cast rays is refused. Without ``renderer=`` the method is named (default ``"raycast"``)
+and the renderer is ``raycaster=`` for ``"raycast"`` and ``rasterizer=`` for
+``"depth_images"`` (the other is ignored, so a caller that picks the method by name may
+pass both), else one the LiDAR makes on first use (a Raycaster, a Rasterizer) and
+keeps. The same renderer class gives the same scan either way.
 
 Frames. The LiDAR frame is x forward, y left, z up, origin at the optical centre;
 azimuth is measured from +x toward +y, elevation from the xy-plane, positive up. Beams
@@ -56,7 +69,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from render.depth import DEPTH_OUTPUTS, DepthRenderer, RayCastingRenderer
 from render.geometry import Label
+from scenes.suggest import did_you_mean
 from sensors.camera import PinholeCamera
 from sensors.depth_codec import DepthImageOptions, DepthView, depth_views, sample_view
 from sensors.mounts import mount_pose
@@ -272,6 +287,45 @@ def lidar_preset(name: str) -> LidarSpec:
         ) from None
 
 
+def _choose_renderer(
+    method: Method | None,
+    renderer: DepthRenderer | None,
+    rasterizer: Rasterizer | None,
+    raycaster: Raycaster | None,
+) -> tuple[Method, DepthRenderer | None]:
+    """The method of a :meth:`Lidar.scan` and the renderer given for it (None: the
+    LiDAR's own), from its arguments (module docstring, "Choosing the method")."""
+    if method is not None and method not in METHODS:
+        raise ValueError(
+            f"method must be one of {', '.join(METHODS)}, got {method!r}"
+            f"{did_you_mean(method, METHODS)}"
+        )
+    if renderer is None:
+        named: Method = "raycast" if method is None else method
+        return named, raycaster if named == "raycast" else rasterizer
+    if rasterizer is not None or raycaster is not None:
+        raise ValueError(
+            "give the renderer as renderer= or as rasterizer=/raycaster=, not both; got "
+            f"renderer={type(renderer).__name__} and "
+            f"{'rasterizer' if rasterizer is not None else 'raycaster'}="
+        )
+    if not isinstance(renderer, DepthRenderer):
+        raise TypeError(
+            "renderer must be a render.depth.DepthRenderer (render.raster.Rasterizer or "
+            f"render.raycast.Raycaster), got {type(renderer).__name__}"
+        )
+    casts = isinstance(renderer, RayCastingRenderer)
+    if method is None:
+        return ("raycast" if casts else "depth_images"), renderer
+    if method == "raycast" and not casts:
+        raise ValueError(
+            "method='raycast' needs a renderer that casts rays (a "
+            "render.depth.RayCastingRenderer such as render.raycast.Raycaster), got "
+            f"{type(renderer).__name__}"
+        )
+    return method, renderer
+
+
 # -- the point cloud ------------------------------------------------------------------------
 
 
@@ -337,9 +391,10 @@ class Lidar:
     depth_options:
         Default :class:`DepthImageOptions` of ``"depth_images"`` scans.
 
-    The rasterizer and raycaster a scan needs are created on first use and kept (pass
-    your own to :meth:`scan` to share them); so are the virtual cameras of each
-    :class:`DepthImageOptions`.
+    A scan given no renderer uses the LiDAR's own, created on first use and kept (a
+    Raycaster for ``"raycast"``, a Rasterizer for ``"depth_images"``); pass one to
+    :meth:`scan` to share it. The virtual cameras of each :class:`DepthImageOptions` are
+    kept too.
     """
 
     def __init__(
@@ -405,8 +460,9 @@ class Lidar:
     def scan(
         self,
         world: WorldState | None,
-        method: Method = "raycast",
+        method: Method | None = None,
         *,
+        renderer: DepthRenderer | None = None,
         rng: np.random.Generator | None = None,
         ideal: bool = False,
         scene: SceneGeometry | None = None,
@@ -421,7 +477,14 @@ class Lidar:
         world:
             The :class:`scenes.WorldState`; None with a fixed pose and ``scene`` given.
         method:
-            ``"depth_images"`` (the seed's four steps) or ``"raycast"`` (exact).
+            ``"depth_images"`` (the seed's four steps) or ``"raycast"`` (exact); None
+            (default): the renderer's method, ``"raycast"`` without one (module
+            docstring, "Choosing the method").
+        renderer:
+            The :class:`render.depth.DepthRenderer` to scan with: a
+            :class:`render.depth.RayCastingRenderer` (``render.raycast.Raycaster``)
+            casts the beams, any other (``render.raster.Rasterizer``) renders depth
+            images. Not together with ``rasterizer``/``raycaster``.
         rng:
             Draws range noise and dropout; needed when the spec has either, unless
             ``ideal``.
@@ -433,14 +496,24 @@ class Lidar:
         options:
             Overrides ``depth_options`` for this scan.
         rasterizer, raycaster:
-            Renderers to use instead of the LiDAR's own.
+            Without ``renderer``: the renderer of ``"depth_images"`` and of ``"raycast"``
+            scans instead of the LiDAR's own (the one the method does not use is
+            ignored).
 
         Returns
         -------
         :class:`PointCloud` with ``spec.points_per_revolution`` points.
+
+        Raises
+        ------
+        ValueError
+            For an unknown ``method``, ``"raycast"`` with a renderer that does not cast
+            rays, ``renderer`` given with ``rasterizer``/``raycaster``, a missing ``rng``
+            or a missing ``scene``.
+        TypeError
+            When ``renderer`` is not a :class:`render.depth.DepthRenderer`.
         """
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        method, given = _choose_renderer(method, renderer, rasterizer, raycaster)
         if not ideal and self.spec.has_errors and rng is None:
             raise ValueError(
                 f"rng must be a numpy.random.Generator: spec {self.spec.name!r} has range "
@@ -453,10 +526,12 @@ class Lidar:
             from render.meshes import build_scene
 
             scene = build_scene(world, None)
+        chosen = self._own_renderer(method) if given is None else given
         if method == "raycast":
-            range_m, rays, label = self._raycast(T, scene, raycaster)
+            assert isinstance(chosen, RayCastingRenderer)  # _choose_renderer pairs them
+            range_m, rays, label = self._raycast(T, scene, chosen)
         else:
-            range_m, rays, label = self._depth_images(T, scene, options, rasterizer)
+            range_m, rays, label = self._depth_images(T, scene, options, chosen)
         return self._measure(range_m, rays, label, None if ideal else rng)
 
     # -- internals ----------------------------------------------------------------------
@@ -471,15 +546,23 @@ class Lidar:
             self._views[options] = views
         return views
 
-    def _raycast(
-        self, T: np.ndarray, scene: SceneGeometry, raycaster: Raycaster | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if raycaster is None:
+    def _own_renderer(self, method: Method) -> DepthRenderer:
+        """The LiDAR's own renderer for ``method``, made on first use."""
+        if method == "raycast":
             if self._raycaster is None:
                 from render.raycast import Raycaster
 
                 self._raycaster = Raycaster()
-            raycaster = self._raycaster
+            return self._raycaster
+        if self._rasterizer is None:
+            from render.raster import Rasterizer
+
+            self._rasterizer = Rasterizer()
+        return self._rasterizer
+
+    def _raycast(
+        self, T: np.ndarray, scene: SceneGeometry, raycaster: RayCastingRenderer
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = len(self._directions)
         origins = np.broadcast_to(T[:3, 3], (n, 3))
         hits = raycaster.cast(origins, self._directions @ T[:3, :3].T, scene)
@@ -491,23 +574,15 @@ class Lidar:
         T: np.ndarray,
         scene: SceneGeometry,
         options: DepthImageOptions | None,
-        rasterizer: Rasterizer | None,
+        renderer: DepthRenderer,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         options = self.depth_options if options is None else options
-        if rasterizer is None:
-            if self._rasterizer is None:
-                from render.raster import Rasterizer
-
-                self._rasterizer = Rasterizer()
-            rasterizer = self._rasterizer
         n = len(self._directions)
         range_m = np.full(n, np.nan)
         label = np.full(n, NO_RETURN_LABEL, dtype=np.uint8)
         rays = self._directions.copy()
         for view in self._views_for(options):
-            out = rasterizer.render(
-                None, view.camera(T), ("depth", "labels"), scene=scene, copy=False
-            )
+            out = renderer.render(None, view.camera(T), DEPTH_OUTPUTS, scene=scene)
             label[view.beams] = out["labels"].reshape(-1)[view.nearest]
             range_m[view.beams], pixel_rays = sample_view(view, out["depth"], options)
             if pixel_rays is not None:

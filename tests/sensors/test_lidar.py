@@ -1,5 +1,6 @@
 """The LiDAR against analytic answers: planes, grazing rays, noise statistics, presets,
-mount frames, and the grain fill benchmark placement of seed section 3.1.4.
+mount frames, the renderer object choosing the method, and the grain fill benchmark
+placement of seed section 3.1.4.
 
 Scenes are built here from quads (not from ``render.meshes``) except for the placement
 test (the empty Brandt 1020XR of the scenario presets) and the cross-check on the default
@@ -15,6 +16,7 @@ import types
 import numpy as np
 import pytest
 
+from render.depth import DEPTH_RTOL
 from render.geometry import Label, MeshPart, SceneGeometry
 from render.raster import Rasterizer
 from render.raycast import Raycaster
@@ -304,6 +306,84 @@ def test_noisy_scans_are_deterministic(
     for name in ("xyz", "range_m", "label", "valid"):
         a, b = getattr(clouds[0], name), getattr(clouds[1], name)
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f"{method}: {name}"
+
+
+# -- the renderer object chooses the method -----------------------------------------------
+
+CLOUD_FIELDS = ("xyz", "range_m", "azimuth_rad", "elevation_rad", "ring", "label", "valid")
+
+
+def _same_bytes(a: PointCloud, b: PointCloud) -> bool:
+    return a.shape == b.shape and all(
+        getattr(a, f).dtype == getattr(b, f).dtype
+        and getattr(a, f).tobytes() == getattr(b, f).tobytes()
+        for f in CLOUD_FIELDS
+    )
+
+
+@pytest.mark.parametrize("method", ["raycast", "depth_images"])
+def test_a_renderer_object_scans_as_its_method_name_does(
+    method: str, rasterizer: Rasterizer, raycaster: Raycaster
+) -> None:
+    """``renderer=`` a Raycaster is the ``"raycast"`` scan and a Rasterizer the
+    ``"depth_images"`` scan, bit for bit and with the same noise from the same rng state,
+    whether the method is also named, the renderer passed by its old keyword, or the
+    LiDAR's own."""
+    from dataclasses import replace
+
+    lidar = Lidar(replace(NOISY, dropout=0.1), PLANE_POSE)
+    scene = _plane_scene()
+    fresh = Raycaster() if method == "raycast" else Rasterizer()
+
+    def scan(*args, **kwargs) -> PointCloud:
+        return lidar.scan(None, *args, rng=np.random.default_rng(7), scene=scene, **kwargs)
+
+    by_name = scan(method, rasterizer=rasterizer, raycaster=raycaster)
+    by_object = scan(renderer=fresh)
+    assert _same_bytes(by_name, by_object)
+    assert by_name.valid.sum() > 0.25 * len(by_name)
+    assert _same_bytes(by_name, scan(method, renderer=fresh))
+    assert _same_bytes(by_name, scan(method))
+    if isinstance(fresh, Raycaster):
+        assert fresh.builds == 1
+    else:
+        assert fresh.last_frame is not None
+        assert fresh.last_frame.outputs == ("depth", "labels")
+
+
+def test_depth_images_rendered_by_the_raycaster_are_exact_images(
+    rasterizer: Rasterizer, raycaster: Raycaster
+) -> None:
+    """``"depth_images"`` given a Raycaster: the seed's steps 2-4 on exact depth images.
+    On the plane they return the plane, and the rasterizer's depth-image scan agrees with
+    them to its depth precision (``render.depth.DEPTH_RTOL``)."""
+    lidar = Lidar(OS0_64, PLANE_POSE)
+    scene = _plane_scene()
+    exact = lidar.scan(
+        None, "depth_images", renderer=raycaster, ideal=True, scene=scene, options=FLOAT_BILINEAR
+    )
+    raster = lidar.scan(None, renderer=rasterizer, ideal=True, scene=scene, options=FLOAT_BILINEAR)
+    expected = _plane_ranges(OS0_64)
+    edge = _near_limits(OS0_64, expected, 1e-4)
+    assert np.array_equal(exact.valid[~edge], raster.valid[~edge])
+    v = exact.valid & raster.valid
+    assert v.sum() > 0.4 * len(exact)
+    assert np.max(np.abs(exact.range_m[v] - expected[v])) <= PLANE_TOL_M
+    np.testing.assert_allclose(raster.range_m[v], exact.range_m[v], rtol=DEPTH_RTOL)
+    assert np.array_equal(exact.label[v], raster.label[v])
+
+
+def test_renderer_arguments_are_checked(rasterizer: Rasterizer, raycaster: Raycaster) -> None:
+    lidar = Lidar(OS0_64, PLANE_POSE)
+    scene = _plane_scene()
+    with pytest.raises(ValueError, match="method='raycast' needs a renderer that casts rays"):
+        lidar.scan(None, "raycast", renderer=rasterizer, ideal=True, scene=scene)
+    with pytest.raises(ValueError, match="not both"):
+        lidar.scan(None, renderer=raycaster, raycaster=raycaster, ideal=True, scene=scene)
+    with pytest.raises(TypeError, match="DepthRenderer"):
+        lidar.scan(None, renderer=object(), ideal=True, scene=scene)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="did you mean 'raycast'"):
+        lidar.scan(None, "raycats", ideal=True, scene=scene)  # type: ignore[arg-type]
 
 
 def test_ideal_skips_noise_and_rng_is_required_otherwise(raycaster: Raycaster) -> None:
