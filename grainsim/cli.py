@@ -9,7 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from grainsim import report
-from grainsim.errors import EXIT_BAD_INPUT, UsageError
+from grainsim.cli_args import options
+from grainsim.errors import EXIT_BAD_INPUT, InputError, UsageError
 from scenes import ScenarioError, load_scenario
 from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 
@@ -72,7 +73,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from grainsim.render_job import make_request, render_still, write_still
 
-    request = make_request(load_scenario(args.scenario), args.camera, args.time)
+    with options(t_s="--time"):
+        request = make_request(load_scenario(args.scenario), args.camera, args.time)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
@@ -132,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (ScenarioError, UsageError) as exc:
+    except (ScenarioError, UsageError, InputError) as exc:
         report.error(str(exc))
         return EXIT_BAD_INPUT
 

@@ -1,12 +1,26 @@
 """Checks of the arguments several commands share; each raises :class:`UsageError` with
-one line naming the option, the value and what is allowed."""
+one line naming the option, the value and what is allowed. :func:`options` turns a library
+function's :class:`InputError` into the command's :class:`UsageError`."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from grainsim.errors import UsageError
+from grainsim.errors import InputError, UsageError
+
+
+@contextlib.contextmanager
+def options(**names: str) -> Iterator[None]:
+    """Within the block, an :class:`InputError` of a library call is raised again as a
+    :class:`UsageError` that calls each parameter by the option that sets it (``names``:
+    parameter → option, e.g. ``t_s="--time"``; :meth:`InputError.worded`)."""
+    try:
+        yield
+    except InputError as exc:
+        raise UsageError(exc.worded(names)) from exc
 
 
 def resolution(text: str | None) -> tuple[int, int] | None:

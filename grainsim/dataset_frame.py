@@ -1,5 +1,5 @@
 """One dataset frame: what a worker renders and writes for frame k of a
-:class:`DatasetJob` (the files are listed in :mod:`grainsim.dataset_job`), with writers
+:class:`DatasetJob` (the files are listed in :mod:`grainsim.dataset_format`), with writers
 whose bytes depend only on the data (PNG without time chunks, ``.npz`` with fixed member
 times, PCD). :func:`render_frame` is the picklable unit of work the executors map.
 """
@@ -19,6 +19,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from grainsim.dataset_format import (
+    CAMERA_FILE_SUFFIXES,
+    DATASET_FORMAT,
+    DATASET_VERSION,
+    DEFAULT_LIDAR_METHOD,
+    FRAME_RECORD,
+    HEIGHTMAP_ARRAYS,
+    HEIGHTMAP_FILE,
+    LIDAR_FIELDS,
+    NO_IMPACT_CELL,
+    camera_file,
+    frame_dir,
+    frame_path,
+    kitti_uint16,
+    label_palette,
+    lidar_file,
+    pose_key,
+)
 from grainsim.randomize import FrameDraw, PresetTable, RandomizeSpec, apply, draw
 from scenes import InitialFill, Scenario, Timeline, WorldState
 from scenes.constants import BUSHEL_M3
@@ -26,15 +44,6 @@ from scenes.constants import BUSHEL_M3
 if TYPE_CHECKING:
     from render import Rasterizer, Raycaster
 
-#: Sensors a dataset can hold.
-SENSORS = ("stereo", "lidar")
-#: LiDAR scan methods (:meth:`sensors.Lidar.scan`).
-LIDAR_METHODS = ("raycast", "depth_images")
-#: Format tag and version of ``dataset.json``.
-DATASET_FORMAT = "grainsim.dataset"
-DATASET_VERSION = 1
-#: KITTI's 16-bit PNG scale: stored value = quantity · 256 (0 = invalid).
-KITTI_SCALE = 256.0
 #: Fixed zip member time of ``.npz`` files (the zip format's earliest), for stable bytes.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -53,7 +62,7 @@ class DatasetJob:
     frames: int
     sensors: tuple[str, ...]
     out: str
-    lidar_method: str = "raycast"
+    lidar_method: str = DEFAULT_LIDAR_METHOD
     threads: int = 0
 
     def record(self) -> dict[str, Any]:
@@ -82,20 +91,6 @@ def stereo_cameras(scenario: Scenario) -> list[Any]:
     return [c for c in scenario.cameras if c.baseline_m > 0.0]
 
 
-def frame_dir(out: str | Path, index: int) -> Path:
-    return Path(out) / "frames" / f"{index:06d}"
-
-
-def legend_json() -> str:
-    from render.geometry import LABEL_COLOURS, Label
-
-    legend = {
-        str(int(label)): {"name": label.name.lower(), "rgb": list(LABEL_COLOURS[label])}
-        for label in Label
-    }
-    return json.dumps(legend, indent=2) + "\n"
-
-
 # -- writers (deterministic bytes) ------------------------------------------------------------
 
 
@@ -109,17 +104,6 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
             with archive.open(info, "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asarray(array), allow_pickle=False)
     return path
-
-
-def kitti_uint16(values: np.ndarray) -> np.ndarray:
-    """(H, W) float → (H, W) uint16 KITTI encoding: round(value·256), 0 where the value
-    is NaN, <= 0 or too large for 16 bits."""
-    v = np.asarray(values, dtype=np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(v) & (v > 0.0) & (v * KITTI_SCALE < 65535.5)
-    coded = np.zeros(v.shape, dtype=np.uint16)
-    coded[ok] = np.clip(np.round(v[ok] * KITTI_SCALE), 1, 65535).astype(np.uint16)
-    return coded
 
 
 def write_png(path: Path, image: np.ndarray) -> Path:
@@ -136,13 +120,8 @@ def write_png(path: Path, image: np.ndarray) -> Path:
     if a.ndim == 3:
         Image.fromarray(a, mode="RGB").save(path, optimize=False)
         return path
-    from render.geometry import LABEL_COLOURS
-
-    palette = np.zeros((256, 3), dtype=np.uint8)
-    for label, colour in LABEL_COLOURS.items():
-        palette[int(label)] = colour
     indexed = Image.fromarray(a.astype(np.uint8), mode="P")
-    indexed.putpalette(palette.ravel().tolist())
+    indexed.putpalette(label_palette().ravel().tolist())
     indexed.save(path, optimize=False)
     return path
 
@@ -210,8 +189,8 @@ def render_frame(job: DatasetJob, index: int) -> dict[str, Any]:
     """Make frame ``index`` and move it into place; return its manifest row (read back
     when the frame is already complete)."""
     final = frame_dir(job.out, index)
-    if (final / "frame.json").is_file():
-        return json.loads((final / "frame.json").read_text(encoding="utf-8"))
+    if (final / FRAME_RECORD).is_file():
+        return json.loads((final / FRAME_RECORD).read_text(encoding="utf-8"))
     from sensors.capture import frame_rng
 
     r_draw = frame_rng(job.scenario.seed, index).spawn(3)[0]
@@ -229,7 +208,7 @@ def render_frame(job: DatasetJob, index: int) -> dict[str, Any]:
     try:
         os.replace(tmp, final)
     except OSError:
-        if not (final / "frame.json").is_file():
+        if not (final / FRAME_RECORD).is_file():
             raise
         shutil.rmtree(tmp, ignore_errors=True)  # another worker finished it first
     return row
@@ -251,7 +230,7 @@ def _write_frame(
     files: dict[str, str] = {}
 
     def rel(name: str) -> str:
-        files[name] = f"frames/{index:06d}/{name}"
+        files[name] = frame_path(index, name)
         return name
 
     row: dict[str, Any] = {
@@ -271,24 +250,22 @@ def _write_frame(
         "auger_on": world.auger_on,
         "flow_m3s": world.flow_m3s,
         "fill_volume_m3": world.grain.volume_m3(base_z=_floor_z(s)),
-        "T_world_combine": _pose_list(world.T_world_combine),
-        "T_world_tractor": _pose_list(world.T_world_tractor),
-        "T_world_cart": _pose_list(world.T_world_cart),
+        pose_key("combine"): _pose_list(world.T_world_combine),
+        pose_key("tractor"): _pose_list(world.T_world_tractor),
+        pose_key("cart"): _pose_list(world.T_world_cart),
     }
     row["fill_volume_bu"] = row["fill_volume_m3"] / BUSHEL_M3
     ipm = IPMOutput.from_heightmap(world.grain, world.cart, "active", t_s, world.impact_xy_m)
-    impact = (-1, -1) if ipm.impact_cell is None else ipm.impact_cell
-    write_npz(
-        tmp / rel("heightmap.npz"),
-        {
-            "z": world.grain.z.astype(np.float32),
-            "valid": world.grain.valid,
-            "origin_xy_m": np.array(world.grain.origin_xy_m, dtype=np.float64),
-            "cell_xy_m": np.array(world.grain.cell_xy_m, dtype=np.float64),
-            "ipm_heights_m": ipm.heights_m.astype(np.float32),
-            "ipm_impact_cell": np.array(impact, dtype=np.int32),
-        },
+    impact = NO_IMPACT_CELL if ipm.impact_cell is None else ipm.impact_cell
+    heightmap = (
+        world.grain.z.astype(np.float32),
+        world.grain.valid,
+        np.array(world.grain.origin_xy_m, dtype=np.float64),
+        np.array(world.grain.cell_xy_m, dtype=np.float64),
+        ipm.heights_m.astype(np.float32),
+        np.array(impact, dtype=np.int32),
     )
+    write_npz(tmp / rel(HEIGHTMAP_FILE), dict(zip(HEIGHTMAP_ARRAYS, heightmap, strict=True)))
     lidar_poses: dict[str, np.ndarray] = {}
     if "lidar" in job.sensors:
         from grainsim.pcd import write_pcd
@@ -309,20 +286,20 @@ def _write_frame(
             rng = r_lidar.spawn(1)[0] if k else r_lidar
             cloud = lidar.scan(world, job.lidar_method, rng=rng, scene=scene, **extra)  # type: ignore[arg-type]
             v = cloud.valid
-            write_pcd(
-                tmp / rel(f"{mount.name}.pcd"),
-                {
-                    "x": cloud.xyz[v, 0],
-                    "y": cloud.xyz[v, 1],
-                    "z": cloud.xyz[v, 2],
-                    "range": cloud.range_m[v],
-                    "azimuth": cloud.azimuth_rad[v],
-                    "elevation": cloud.elevation_rad[v],
-                    "ring": cloud.ring[v],
-                    "label": cloud.label[v],
-                },
+            fields = (
+                cloud.xyz[v, 0],
+                cloud.xyz[v, 1],
+                cloud.xyz[v, 2],
+                cloud.range_m[v],
+                cloud.azimuth_rad[v],
+                cloud.elevation_rad[v],
+                cloud.ring[v],
+                cloud.label[v],
             )
-            row[f"T_world_{mount.name}"] = _pose_list(T_world_lidar)
+            write_pcd(
+                tmp / rel(lidar_file(mount.name)), dict(zip(LIDAR_FIELDS, fields, strict=True))
+            )
+            row[pose_key(mount.name)] = _pose_list(T_world_lidar)
             row[f"{mount.name}_points"] = int(v.sum())
     if "stereo" in job.sensors:
         if _STATE.raster is None:
@@ -336,21 +313,20 @@ def _write_frame(
             assert cap.depth_left_m is not None
             assert cap.disparity_px is not None
             assert cap.labels_left is not None
-            write_png(tmp / rel(f"{name}_left.png"), cap.left)
-            write_png(tmp / rel(f"{name}_right.png"), cap.right)
-            np.save(tmp / rel(f"{name}_depth.npy"), cap.depth_left_m.astype(np.float32))
-            write_png(tmp / rel(f"{name}_depth.png"), kitti_uint16(cap.depth_left_m))
-            write_png(tmp / rel(f"{name}_disparity.png"), kitti_uint16(cap.disparity_px))
-            write_png(tmp / rel(f"{name}_labels.png"), cap.labels_left)
-            (tmp / rel(f"{name}_calib.json")).write_text(cap.rig.to_json() + "\n", encoding="utf-8")
+            path = {x: tmp / rel(camera_file(name, x)) for x in CAMERA_FILE_SUFFIXES}
+            write_png(path["left.png"], cap.left)
+            write_png(path["right.png"], cap.right)
+            np.save(path["depth.npy"], cap.depth_left_m.astype(np.float32))
+            write_png(path["depth.png"], kitti_uint16(cap.depth_left_m))
+            write_png(path["disparity.png"], kitti_uint16(cap.disparity_px))
+            write_png(path["labels.png"], cap.labels_left)
+            path["calib.json"].write_text(cap.rig.to_json() + "\n", encoding="utf-8")
             T_left_velo = None if first_lidar is None else cap.rig.left.T_cam_world @ first_lidar
-            (tmp / rel(f"{name}_calib.txt")).write_text(
-                cap.rig.kitti_calib_text(T_left_velo), encoding="utf-8"
-            )
-            row[f"T_world_{name}_left"] = _pose_list(cap.rig.left.T_world_cam)
+            path["calib.txt"].write_text(cap.rig.kitti_calib_text(T_left_velo), encoding="utf-8")
+            row[pose_key(f"{name}_left")] = _pose_list(cap.rig.left.T_world_cam)
             row[f"{name}_exposure_s"] = float(cap.exposure_s[0])
     row["files"] = dict(sorted(files.items()))
-    (tmp / "frame.json").write_text(
+    (tmp / FRAME_RECORD).write_text(
         json.dumps(row, indent=1, sort_keys=True) + "\n", encoding="utf-8"
     )
     return row

@@ -20,11 +20,23 @@ from typing import Any, overload
 
 import numpy as np
 
+from grainsim.dataset_format import (
+    CAMERA_FILE_SUFFIXES,
+    DATASET_RECORD,
+    FILE_COLUMN_PREFIX,
+    HEIGHTMAP_FILE,
+    MANIFEST,
+    NO_IMPACT_CELL,
+    camera_file,
+    format_problem,
+    kitti_decode,
+    lidar_file,
+    pose_key,
+)
 from scenes.heightmap import Heightmap
 from sensors.stereo import StereoCamera
 
-#: KITTI's 16-bit PNG scale (stored value = quantity · 256, 0 = invalid).
-KITTI_SCALE = 256.0
+__all__ = ["Dataset", "Frame", "LidarSample", "StereoSample", "kitti_decode", "load"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,28 +145,28 @@ def _png(path: Path) -> np.ndarray:
     return coded
 
 
-def kitti_decode(coded: np.ndarray) -> np.ndarray:
-    """(H, W) uint16 KITTI PNG values → (H, W) float32 quantity (value / 256; NaN where 0)."""
-    out = coded.astype(np.float32) / np.float32(KITTI_SCALE)
-    out[coded == 0] = np.nan
-    return out
-
-
 class Dataset(Sequence[Frame]):
-    """The frames of a dataset folder, read on indexing (see :func:`load`)."""
+    """The frames of a dataset folder, read on indexing (see :func:`load`).
+
+    Raises FileNotFoundError when the folder holds no finished dataset (no
+    ``manifest.parquet``) and ValueError when its ``dataset.json`` is of another format.
+    """
 
     def __init__(self, path: str | Path) -> None:
         import pyarrow.parquet as pq
 
         self.path = Path(path)
-        manifest = self.path / "manifest.parquet"
+        manifest = self.path / MANIFEST
         if not manifest.is_file():
             raise FileNotFoundError(
-                f"{self.path}: no manifest.parquet (not a finished grainsim dataset; run "
+                f"{self.path}: no {MANIFEST} (not a finished grainsim dataset; run "
                 "`grainsim dataset ... --resume` to finish it)"
             )
+        self.info = json.loads((self.path / DATASET_RECORD).read_text(encoding="utf-8"))
+        problem = format_problem(self.info)
+        if problem is not None:
+            raise ValueError(f"{self.path}: not a grainsim dataset ({problem})")
         self.manifest = pq.read_table(manifest)
-        self.info = json.loads((self.path / "dataset.json").read_text(encoding="utf-8"))
         self._rows = self.manifest.to_pylist()
 
     def __len__(self) -> int:
@@ -178,26 +190,26 @@ class Dataset(Sequence[Frame]):
             yield self._frame(row)
 
     def _file(self, row: dict[str, Any], name: str) -> Path:
-        return self.path / row[f"file_{name}"]
+        return self.path / row[FILE_COLUMN_PREFIX + name]
 
     def _frame(self, row: dict[str, Any]) -> Frame:
         stereo = {}
         for cam in self.info["cameras"]:
-            rig = StereoCamera.from_json(self._file(row, f"{cam}_calib.json").read_text("utf-8"))
+            path = {x: self._file(row, camera_file(cam, x)) for x in CAMERA_FILE_SUFFIXES}
             stereo[cam] = StereoSample(
-                left=_png(self._file(row, f"{cam}_left.png")),
-                right=_png(self._file(row, f"{cam}_right.png")),
-                depth_m=np.load(self._file(row, f"{cam}_depth.npy")),
-                disparity_px=kitti_decode(_png(self._file(row, f"{cam}_disparity.png"))),
-                labels=_png(self._file(row, f"{cam}_labels.png")),
-                rig=rig,
+                left=_png(path["left.png"]),
+                right=_png(path["right.png"]),
+                depth_m=np.load(path["depth.npy"]),
+                disparity_px=kitti_decode(_png(path["disparity.png"])),
+                labels=_png(path["labels.png"]),
+                rig=StereoCamera.from_json(path["calib.json"].read_text("utf-8")),
             )
         lidar = {}
         if self.info["lidars"]:
             from grainsim.pcd import read_pcd
 
             for name in self.info["lidars"]:
-                f = read_pcd(self._file(row, f"{name}.pcd"))
+                f = read_pcd(self._file(row, lidar_file(name)))
                 lidar[name] = LidarSample(
                     xyz=np.stack([f["x"], f["y"], f["z"]], axis=1),
                     range_m=f["range"],
@@ -205,11 +217,9 @@ class Dataset(Sequence[Frame]):
                     elevation_rad=f["elevation"],
                     ring=f["ring"],
                     label=f["label"],
-                    T_world_lidar=np.asarray(row[f"T_world_{name}"], dtype=np.float64).reshape(
-                        4, 4
-                    ),
+                    T_world_lidar=np.asarray(row[pose_key(name)], dtype=np.float64).reshape(4, 4),
                 )
-        with np.load(self._file(row, "heightmap.npz")) as h:
+        with np.load(self._file(row, HEIGHTMAP_FILE)) as h:
             heightmap = Heightmap(
                 tuple(h["origin_xy_m"]),  # type: ignore[arg-type]
                 tuple(h["cell_xy_m"]),  # type: ignore[arg-type]
@@ -226,7 +236,7 @@ class Dataset(Sequence[Frame]):
             lidar=lidar,
             heightmap=heightmap,
             ipm_heights_m=ipm,
-            ipm_impact_cell=None if cell == (-1, -1) else (cell[0], cell[1]),
+            ipm_impact_cell=None if cell == NO_IMPACT_CELL else (cell[0], cell[1]),
         )
 
 

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-from render.geometry import LABEL_COLOURS, Label
+from grainsim.dataset_format import label_palette, legend_json
 
 
 def linear_to_srgb8(rgb: np.ndarray, exposure: float | None = None) -> np.ndarray:
@@ -52,18 +51,12 @@ def write_depth_png(path: Path, depth_m: np.ndarray) -> Path:
 
 
 def write_label_png(path: Path, labels: np.ndarray) -> tuple[Path, Path]:
-    """Indexed PNG (pixel value = label id, palette = LABEL_COLOURS) and a JSON legend
-    next to it (``<stem>_legend.json``: id → name and colour)."""
+    """Indexed PNG (pixel value = label id, palette
+    :func:`grainsim.dataset_format.label_palette`) and a JSON legend next to it
+    (``<stem>_legend.json``: id → name and colour, as a dataset's ``labels_legend.json``)."""
     image = Image.fromarray(np.asarray(labels, dtype=np.uint8), mode="P")
-    palette = np.zeros((256, 3), dtype=np.uint8)
-    for label, colour in LABEL_COLOURS.items():
-        palette[int(label)] = colour
-    image.putpalette(palette.ravel().tolist())
+    image.putpalette(label_palette().ravel().tolist())
     image.save(path)
-    legend = {
-        str(int(label)): {"name": label.name.lower(), "rgb": list(LABEL_COLOURS[label])}
-        for label in Label
-    }
     legend_path = path.with_name(f"{path.stem}_legend.json")
-    legend_path.write_text(json.dumps(legend, indent=2) + "\n", encoding="utf-8")
+    legend_path.write_text(legend_json(), encoding="utf-8")
     return path, legend_path

@@ -8,7 +8,7 @@ creates its own OpenGL (OSMesa) context on first use (:mod:`render.gl_context` k
 per process). ``initializer(*initargs)`` runs once in every worker process before its
 first item (in this process for one local worker), e.g. to pin thread counts.
 
-Ray is imported only when asked for; a missing Ray raises :class:`grainsim.errors.UsageError`
+Ray is imported only when asked for; a missing Ray raises :class:`grainsim.errors.InputError`
 naming the extra that installs it. On a Ray cluster every node must be able to import
 this package and see the paths the function writes to.
 
@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -53,12 +53,12 @@ def _ray_call(fn: Callable[[Any], Any], item: Any, initializer: Any, initargs: t
 
 
 def import_ray() -> Any:
-    """The ``ray`` module, or :class:`UsageError` saying how to install it."""
+    """The ``ray`` module, or :class:`InputError` saying how to install it."""
     try:
         import ray
     except ImportError as exc:
-        raise UsageError(
-            f"--ray: Ray is not installed ({exc}); install it with {RAY_INSTALL_HINT}"
+        raise InputError(
+            "ray", f": Ray is not installed ({exc}); install it with {RAY_INSTALL_HINT}"
         ) from exc
     return ray
 
@@ -102,7 +102,7 @@ class Executor:
         in_process: bool = True,
     ) -> None:
         if not (isinstance(workers, int) and workers >= 1):
-            raise UsageError(f"--workers must be an integer >= 1, got {workers!r}")
+            raise InputError("workers", f" must be an integer >= 1, got {workers!r}")
         self.workers = workers
         self.ray_address = ray
         self._initializer = initializer
@@ -148,7 +148,7 @@ class Executor:
             ray.init(address=address, log_to_driver=False)
         except (ConnectionError, ValueError) as exc:
             self._owns_ray = False
-            raise UsageError(f"--ray {address}: cannot connect to a Ray cluster ({exc})") from exc
+            raise InputError("ray", f" {address}: cannot connect to a Ray cluster ({exc})") from exc
 
     def map(
         self, fn: Callable[[T], R], items: Iterable[T], *, ordered: bool = False

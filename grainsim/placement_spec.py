@@ -1,16 +1,15 @@
 """Candidates of a camera placement study: the default grid and the ``--mounts`` YAML
-file (``grid``, ``random``, ``mounts`` sections; see :mod:`grainsim.placement_job`).
+file (``grid``, ``random``, ``mounts`` sections; see :mod:`grainsim.placement_study`).
 
 Validation is strict and happens before anything is rendered: an unknown key, a value
 of the wrong type or outside the :class:`scenes.world.MountSpec` field's range, a repeated
-name or mount raise :class:`grainsim.errors.UsageError` with one line naming the file, the
+name or mount raise :class:`grainsim.errors.InputError` with one line naming the file, the
 key path, the value and what is allowed.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import itertools
 import math
 import typing
@@ -21,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
+from scenes.suggest import did_you_mean
 from scenes.world import MountSpec
 
 #: The default auger grid (chosen: seed Fig. 3.36–3.38 — linear positions from near the
@@ -45,8 +45,6 @@ DEFAULT_COMBINE_MOUNTS: tuple[tuple[str, MountSpec], ...] = (
         MountSpec("combine", xyz_m=(-2.0, 1.7, 4.4), yaw_deg=90.0, pitch_deg=25.0),
     ),
 )
-#: Along-tube range counted as "the middle of the tube" for the seed's second conclusion
-#: (chosen: the middle half; the quarter at each end is "near the pivot" / "near the boot").
 #: Most candidates a study may hold (chosen: 500 × 4 states × 2 conditions is ~30 min at
 #: 640 × 360 on 2 cores, measured 2.2 frames/s).
 MAX_PLACEMENTS = 500
@@ -84,15 +82,14 @@ class _Spec:
         self.source = source
 
     def fail(self, key: str, value: Any, allowed: str) -> typing.NoReturn:
-        raise UsageError(f"{self.source}: {key} = {value!r}: {allowed}")
+        raise InputError("", f"{self.source}: {key} = {value!r}: {allowed}")
 
     def mapping(self, value: Any, key: str, allowed: Sequence[str]) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
             self.fail(key, value, f"expected a mapping with keys {', '.join(allowed)}")
         for k in value:
             if k not in allowed:
-                hint = difflib.get_close_matches(str(k), list(allowed), n=1)
-                did = f"; did you mean {hint[0]!r}?" if hint else ""
+                did = did_you_mean(k, allowed)
                 where = f"{key}.{k}" if key else str(k)
                 self.fail(where, value[k], f"unknown key (allowed: {', '.join(allowed)}){did}")
         return value
@@ -283,7 +280,7 @@ def _explicit(spec: _Spec, raw: Any) -> list[Placement]:
 
 def load_mounts(path: str | Path) -> list[Placement]:
     """The candidates of a ``--mounts`` YAML file (module docstring), in file order:
-    ``grid``, then ``random``, then ``mounts``. Raises UsageError (one line naming the
+    ``grid``, then ``random``, then ``mounts``. Raises InputError (one line naming the
     file, the key, the value and what is allowed) for an unreadable file, an unknown key,
     a bad value, a duplicate name or mount, or more than :data:`MAX_PLACEMENTS`."""
     import yaml
@@ -293,16 +290,17 @@ def load_mounts(path: str | Path) -> list[Placement]:
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise UsageError(f"--mounts {p}: cannot read file ({exc.strerror})") from None
+        raise InputError("path", f" {p}: cannot read file ({exc.strerror})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise UsageError(f"{p}: not valid YAML{where}: {problem}") from None
+        raise InputError("", f"{p}: not valid YAML{where}: {problem}") from None
     if not isinstance(data, Mapping) or not data:
-        raise UsageError(
+        raise InputError(
+            "",
             f"{p}: the top level must be a mapping with any of {', '.join(_SPEC_SECTIONS)}, "
-            f"got {data!r}"
+            f"got {data!r}",
         )
     spec.mapping(data, "", _SPEC_SECTIONS)
     out: list[Placement] = []
@@ -317,23 +315,23 @@ def load_mounts(path: str | Path) -> list[Placement]:
 
 
 def check_placements(placements: Sequence[Placement], source: str) -> None:
-    """UsageError when the list is empty, too long, or repeats a name or a mount."""
+    """InputError when the list is empty, too long, or repeats a name or a mount."""
     if not placements:
-        raise UsageError(f"{source}: no placements")
+        raise InputError("", f"{source}: no placements")
     if len(placements) > MAX_PLACEMENTS:
-        raise UsageError(
-            f"{source}: {len(placements)} placements: at most {MAX_PLACEMENTS} allowed"
+        raise InputError(
+            "", f"{source}: {len(placements)} placements: at most {MAX_PLACEMENTS} allowed"
         )
     names: dict[str, int] = {}
     mounts: dict[MountSpec, str] = {}
     for p in placements:
         if p.name in names:
-            raise UsageError(
-                f"{source}: placement name {p.name!r} appears twice; names must be unique"
+            raise InputError(
+                "", f"{source}: placement name {p.name!r} appears twice; names must be unique"
             )
         if p.mount in mounts:
-            raise UsageError(
-                f"{source}: placement {p.name!r} has the same mount as {mounts[p.mount]!r}"
+            raise InputError(
+                "", f"{source}: placement {p.name!r} has the same mount as {mounts[p.mount]!r}"
             )
         names[p.name] = 1
         mounts[p.mount] = p.name

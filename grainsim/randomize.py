@@ -21,7 +21,7 @@ A spec names only what varies; every section is optional::
       roll_deg: 1.0
       xyz_m: 0.02
 
-A bad key or value raises :class:`grainsim.errors.UsageError` with one line naming the
+A bad key or value raises :class:`grainsim.errors.InputError` with one line naming the
 file, the key path, the value and what is allowed. :func:`draw` takes a
 ``numpy.random.Generator`` (one per frame: :func:`sensors.capture.frame_rng`) and makes
 its draws in a fixed order, so a frame's randomisation depends only on the spec and that
@@ -31,7 +31,6 @@ stream.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tempfile
 from collections.abc import Mapping
@@ -42,7 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
 from scenes import (
     CameraSpec,
     DustSpec,
@@ -56,6 +55,7 @@ from scenes import (
     preset_names,
 )
 from scenes.specs import CartSpec, CombineSpec
+from scenes.suggest import did_you_mean
 
 #: A drawn range: (lo, hi) with lo <= hi (lo == hi is a fixed value).
 Range = tuple[float, float]
@@ -165,7 +165,8 @@ class FrameDraw:
 def load_randomize(path: str | Path | None) -> RandomizeSpec:
     """Read and check a randomisation YAML file (None: nothing randomised).
 
-    Raises :class:`UsageError`: ``FILE: KEY = VALUE: what is allowed``.
+    Raises :class:`InputError`: ``FILE: KEY = VALUE: what is allowed``, or ``path FILE:
+    cannot read file (...)``.
     """
     if path is None:
         return RandomizeSpec()
@@ -173,25 +174,23 @@ def load_randomize(path: str | Path | None) -> RandomizeSpec:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise UsageError(f"--randomize {path}: cannot read file ({exc.strerror})") from exc
+        raise InputError("path", f" {path}: cannot read file ({exc.strerror})") from exc
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise UsageError(f"{path}: not valid YAML{where}: {problem}") from exc
+        raise InputError("", f"{path}: not valid YAML{where}: {problem}") from exc
     return parse_randomize(raw or {}, str(path), text)
 
 
-def _fail(source: str, key: str, value: Any, allowed: str) -> UsageError:
-    return UsageError(f"{source}: {key} = {value!r}: {allowed}")
+def _fail(source: str, key: str, value: Any, allowed: str) -> InputError:
+    return InputError("", f"{source}: {key} = {value!r}: {allowed}")
 
 
-def _unknown(source: str, key: str, value: Any, allowed: tuple[str, ...]) -> UsageError:
-    name = key.rsplit(".", 1)[-1]
-    hint = difflib.get_close_matches(name, list(allowed), n=1)
-    did = f"; did you mean {hint[0]!r}?" if hint else ""
+def _unknown(source: str, key: str, value: Any, allowed: tuple[str, ...]) -> InputError:
+    did = did_you_mean(key.rsplit(".", 1)[-1], allowed)
     return _fail(source, key, value, f"unknown key (allowed: {', '.join(allowed)}){did}")
 
 
@@ -242,9 +241,7 @@ def _presets(source: str, key: str, value: Any, section: str) -> tuple[str, ...]
         raise _fail(source, key, value, allowed)
     for item in items:
         if not isinstance(item, str) or item not in names:
-            hint = difflib.get_close_matches(str(item), names, n=1)
-            did = f"; did you mean {hint[0]!r}?" if hint else ""
-            raise _fail(source, key, value, f"{allowed}{did}")
+            raise _fail(source, key, value, f"{allowed}{did_you_mean(item, names)}")
     return tuple(items)
 
 

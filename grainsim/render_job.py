@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes import Scenario, ScenarioError
+from grainsim.errors import InputError
+from scenes import Scenario
 from scenes.world import CameraSpec, WorldState
 from sensors.camera import PinholeCamera
 
@@ -23,11 +24,12 @@ class RenderRequest:
 
 
 def make_request(scenario: Scenario, camera_name: str | None, t_s: float) -> RenderRequest:
-    """Check the camera name and the time before anything is computed or written."""
+    """Check the camera name (:class:`scenes.ScenarioError`) and the time
+    (:class:`grainsim.errors.InputError`) before anything is computed or written."""
     camera = scenario.camera(camera_name)
     if not (math.isfinite(t_s) and 0.0 <= t_s <= scenario.duration_s):
-        raise ScenarioError(
-            f"--time {t_s!r}: must be within the scenario's [0, {scenario.duration_s:g}] s"
+        raise InputError(
+            "t_s", f" {t_s!r}: must be within the scenario's [0, {scenario.duration_s:g}] s"
         )
     return RenderRequest(scenario, camera, t_s)
 

@@ -1,641 +1,75 @@
 """``grainsim score``: a user's own perception scored against a grainsim dataset.
 
-The user's perception reads the dataset's frames and writes one IPM message per frame into
-a predictions folder; ``grainsim score --dataset DIR --predictions PRED_DIR`` scores every
-frame against the dataset's ground truth and pools the figures, as KITTI's devkit does for
-stereo.
-
-Prediction files
-----------------
-``<frame_id>`` is the frame's folder name under ``DIR/frames/``: the frame index, six
-digits, zero-padded (``000000``, ``000001``, ...; :func:`frame_id`). Per frame, in
-``PRED_DIR``:
-
-``<frame_id>.npz`` *or* ``<frame_id>.json`` (required; exactly one of the two)
-    The IPM message in the formats of :meth:`ipm_eval.IPMOutput.to_npz` /
-    :meth:`~ipm_eval.IPMOutput.to_json` (see :mod:`ipm_eval.perception.ipm_output`): ``heights_m``
-    (32, 18) float32, m relative to the near rim, 5 cm steps (off-grid heights are
-    quantised on read), NaN = not seen; ``mask`` (32, 18) bool, True where seen (it is
-    authoritative); ``status`` ``"active"`` or ``"not_ready"``; ``timestamp_s`` float64,
-    s; ``impact_cell`` (2,) int64 (i along the cart, j across it, j = 0 at the near rim)
-    or empty (npz) / null (JSON) for none.
-``<frame_id>_disparity.png`` *or* ``<frame_id>_disparity.npy`` (optional)
-    The left disparity of the dataset's stereo camera (``--camera``, default its first),
-    at the camera's resolution: the PNG as KITTI uint16 (value = disparity · 256 px,
-    0 = no estimate), the ``.npy`` as (H, W) float px (NaN, ±inf or negative = no
-    estimate).
-
-A frame whose IPM file is absent is *missing*; one that does not read back (or whose
-disparity does not), or that has both an ``.npz`` and a ``.json``, is *malformed*. Both are
-listed by name and counted in the output and on stderr, and never stop the run. Other
-``.npz``/``.json``/``.png``/``.npy`` files that belong to no frame are listed as
-*unmatched* (a misnamed file is the usual cause of a missing frame).
-
-A reference predictor, end to end (``dataset_dir`` a grainsim dataset, ``pred_dir`` an
-existing folder; this "perception" is the truth raised by 10 cm):
-
->>> import grainsim.datasets
->>> from grainsim.score_job import frame_id, score_predictions
->>> from ipm_eval import IPMOutput
->>> for frame in grainsim.datasets.load(dataset_dir):
-...     heights_m = frame.ipm_heights_m + 0.1  # your perception's (32, 18) grid, m
-...     message = IPMOutput(heights_m, frame.ipm_impact_cell, "active", frame.t_s)
-...     message.to_npz(f"{pred_dir}/{frame_id(frame.index)}.npz")
->>> scores = score_predictions(dataset_dir, pred_dir)
->>> figures = scores.overall["mean_over_active_frames"]
->>> round(figures["mae_m"], 6), round(figures["bias_m"], 6), scores.overall["problems"]
-(0.1, 0.1, {'ipm_missing': 0, 'ipm_malformed': 0, 'disparity_malformed': 0, 'unmatched': 0})
->>> paths = scores.write(f"{pred_dir}/scores.json")  # what the command line writes
-
-or, from the shell, ``grainsim score --dataset DIR --predictions PRED_DIR``.
-
-Figures
--------
-Per frame (:func:`ipm_eval.heightmap_errors` against the dataset's IPM grid): MAE, bias,
-RMSE, NMAD, coverage, share of cells with |error| > 15 cm; the Eq. 6.11 neighbourhood
-MAE in a (2p+1) × (2q+1) window around the *true* impact cell (when the frame has one);
-the distance between the predicted and the true impact cell, cells; and, when a disparity
-is supplied, KITTI D1 and Middlebury bad-2 over all valid ground-truth pixels (``all``)
-and over the grain pixels (``grain``, from ``labels_legend.json``). A frame is
-*confidently wrong* when it is ``active`` and its MAE is over 15 cm
-(:func:`ipm_eval.metrics.confidently_wrong`, the verdict ``grainsim evaluate-frames`` gives
-too: an MAE of exactly three 5 cm steps is not over).
-
-Overall: the mean of each heightmap figure over the ``active`` frames (frames with no seen
-cell have no MAE and are left out of the error means, not of the coverage mean); the
-``not_ready`` rate over the frames with a readable IPM file; the confidently-wrong rate
-over the same frames (as ``grainsim evaluate-frames``: active and wrong, per frame); D1
-and bad-2 pooled the KITTI devkit's way (outlier and pixel
-counts summed over every frame with a disparity, then divided).
-
-Output: ``FILE`` (default ``PRED_DIR/scores.json``) holds the overall figures, the problem
-list and the per-frame table; ``FILE`` with suffix ``.csv`` holds the per-frame table
-(NaN written as an empty cell in CSV, null in JSON). Neither holds a path, a clock or a
-host name: the same inputs give the same bytes.
+The command line of :mod:`grainsim.scoring` (the prediction files, the figures and the
+scores file are described there): ``grainsim score --dataset DIR --predictions PRED_DIR``
+writes ``PRED_DIR/scores.json`` and ``scores.csv`` (or ``--out FILE``), lists each file it
+could not score on stderr (the first :data:`MAX_PROBLEM_LINES`) and ends with a table of
+the overall figures. The library's names are importable from here too.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
-import json
 import math
-import zipfile
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import numpy as np
-
+from grainsim.cli_args import options
+from grainsim.dataset_format import DATASET_FORMAT, SCORES_FORMAT, SCORES_VERSION
 from grainsim.errors import UsageError
-from grainsim.evaluate_job import DEFAULT_P, DEFAULT_Q
-from ipm_eval.metrics.records import csv_cell, json_ready
-
-if TYPE_CHECKING:
-    from grainsim.datasets import Dataset
-    from ipm_eval import IPMOutput
-
-#: Format tag and version of the scores file.
-SCORES_FORMAT = "grainsim.scores"
-SCORES_VERSION = 1
-#: Suffixes of an IPM prediction file, in the order they are looked for.
-IPM_SUFFIXES = (".npz", ".json")
-#: Suffixes of a disparity prediction file (appended to ``<frame_id>_disparity``).
-DISPARITY_SUFFIXES = (".png", ".npy")
-#: Middlebury bad-N threshold scored, px (bad-2, as ``grainsim evaluate-frames``).
-BAD_N_THRESHOLD_PX = 2.0
-#: Default name of the scores file in the predictions folder (and of its CSV).
-DEFAULT_OUT_NAME = "scores.json"
-#: Problem lines written to stderr before the rest are only counted (all are in the file).
-MAX_PROBLEM_LINES = 20
-#: Disparity regions scored: every valid ground-truth pixel, and the grain pixels.
-DISPARITY_REGIONS = ("all", "grain")
-#: Disparity figures per region (shares, px, then the counts pooled over frames).
-_DISPARITY_FIGURES = ("d1", "d1_with_missing", "density", "epe_px", "bad2")
-_DISPARITY_COUNTS = ("n_gt", "n_estimated", "n_outliers", "n_bad2")
-
-_ZIP_MAGIC = b"PK\x03\x04"
-#: The ``format`` of a dataset's ``dataset.json`` (written by ``grainsim dataset``; the
-#: tests hold the two to each other).
-DATASET_FORMAT = "grainsim.dataset"
-
-#: The per-frame table's columns, in order (the CSV header).
-FRAME_COLUMNS: tuple[str, ...] = (
-    "frame_id",
-    "index",
-    "t_s",
-    "prediction",
-    "file",
-    "status",
-    "timestamp_s",
-    "mae_m",
-    "bias_m",
-    "rmse_m",
-    "nmad_m",
-    "coverage",
-    "share_over_15cm",
-    "n_cells",
-    "n_truth_cells",
-    "confidently_wrong",
-    "true_impact_cell",
-    "impact_cell",
-    "impact_cell_error_cells",
-    "neighbourhood_mae_m",
-    "neighbourhood_n_available",
-    "disparity",
-    "disparity_file",
-    *(f"{r}_{n}" for r in DISPARITY_REGIONS for n in _DISPARITY_FIGURES + _DISPARITY_COUNTS),
+from grainsim.evaluation import DEFAULT_P, DEFAULT_Q
+from grainsim.predictions import read_disparity_prediction, read_ipm_prediction
+from grainsim.scoring import (
+    BAD_N_THRESHOLD_PX,
+    DEFAULT_OUT_NAME,
+    DISPARITY_REGIONS,
+    DISPARITY_SUFFIXES,
+    FRAME_COLUMNS,
+    IPM_SUFFIXES,
+    Problem,
+    Scores,
+    frame_id,
+    open_dataset,
+    score_disparity,
+    score_frame,
+    score_predictions,
+    summarise,
 )
 
+__all__ = [
+    "BAD_N_THRESHOLD_PX",
+    "DATASET_FORMAT",
+    "DEFAULT_OUT_NAME",
+    "DISPARITY_REGIONS",
+    "DISPARITY_SUFFIXES",
+    "FRAME_COLUMNS",
+    "IPM_SUFFIXES",
+    "MAX_PROBLEM_LINES",
+    "SCORES_FORMAT",
+    "SCORES_VERSION",
+    "Problem",
+    "Scores",
+    "add_parser",
+    "frame_id",
+    "open_dataset",
+    "read_disparity_prediction",
+    "read_ipm_prediction",
+    "score_disparity",
+    "score_frame",
+    "score_predictions",
+    "summarise",
+]
 
-def frame_id(index: int) -> str:
-    """The name a prediction file of frame ``index`` starts with: its folder name under
-    ``frames/`` (six digits, e.g. ``000042``)."""
-    return f"{index:06d}"
-
-
-@dataclass(frozen=True)
-class Problem:
-    """A prediction file that was not scored.
-
-    ``kind``: ``"missing"``, ``"malformed"`` or ``"unmatched"`` (a file of no frame).
-    ``prediction``: ``"ipm"``, ``"disparity"`` or ``""`` (unmatched). ``frame_id`` is
-    empty for unmatched files; ``file`` is the name in the predictions folder (for a
-    missing frame, the names looked for).
-    """
-
-    frame_id: str
-    file: str
-    kind: str
-    prediction: str
-    reason: str
-
-    def line(self) -> str:
-        """One line for stderr."""
-        return f"predictions: {self.file}: {self.kind}: {self.reason}"
-
-
-@dataclass(frozen=True)
-class Scores:
-    """What :func:`score_predictions` found.
-
-    Attributes
-    ----------
-    overall:
-        The overall figures (JSON-ready: NaN as None), including ``problems`` (counts).
-    frames:
-        One dict per dataset frame, keys :data:`FRAME_COLUMNS`, in frame order; floats
-        NaN where a figure does not apply.
-    problems:
-        Every file not scored, in (frame, file) order, unmatched files last.
-    dataset:
-        What identifies the dataset (``dataset.json`` fields; no path).
-    settings:
-        p, q, the camera and the bad-N threshold.
-    """
-
-    overall: dict[str, Any]
-    frames: list[dict[str, Any]]
-    problems: list[Problem]
-    dataset: dict[str, Any]
-    settings: dict[str, Any]
-
-    def to_json(self) -> str:
-        """The scores file (deterministic text, NaN as null)."""
-        doc = {
-            "format": SCORES_FORMAT,
-            "version": SCORES_VERSION,
-            "dataset": self.dataset,
-            "settings": self.settings,
-            "overall": self.overall,
-            "problems": [asdict(p) for p in self.problems],
-            "frames": self.frames,
-        }
-        return json.dumps(json_ready(doc), indent=1, allow_nan=False) + "\n"
-
-    def to_csv(self) -> str:
-        """The per-frame table as CSV (NaN as an empty cell, impact cells as ``(i, j)``)."""
-        buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(FRAME_COLUMNS)
-        for row in self.frames:
-            writer.writerow([csv_cell(row[c]) for c in FRAME_COLUMNS])
-        return buffer.getvalue()
-
-    def write(self, path: str | Path) -> tuple[Path, Path]:
-        """Write the scores file ``path`` (``.json``) and the table next to it (``.csv``)."""
-        json_path = Path(path)
-        csv_path = json_path.with_suffix(".csv")
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(self.to_json(), encoding="utf-8")
-        csv_path.write_text(self.to_csv(), encoding="utf-8")
-        return json_path, csv_path
-
-
-# -- reading the inputs ---------------------------------------------------------------------
-
-
-def open_dataset(path: str | Path) -> Dataset:
-    """The dataset at ``path`` (:func:`grainsim.datasets.load`), or :class:`UsageError`
-    naming what is wrong when it is not a finished grainsim dataset."""
-    from grainsim.datasets import load
-
-    folder = Path(path)
-    if not folder.is_dir():
-        raise UsageError(f"--dataset {folder}: not a directory")
-    meta = folder / "dataset.json"
-    try:
-        record = json.loads(meta.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UsageError(f"--dataset {folder}: not a grainsim dataset (no dataset.json)") from None
-    except (OSError, ValueError) as exc:
-        raise UsageError(f"--dataset {folder}: dataset.json is unreadable ({exc})") from None
-    if not isinstance(record, dict) or record.get("format") != DATASET_FORMAT:
-        got = record.get("format") if isinstance(record, dict) else type(record).__name__
-        raise UsageError(
-            f"--dataset {folder}: not a grainsim dataset (dataset.json format must be "
-            f"{DATASET_FORMAT!r}, got {got!r})"
-        )
-    if not (folder / "manifest.parquet").is_file():
-        raise UsageError(
-            f"--dataset {folder}: not a finished grainsim dataset (no manifest.parquet; run "
-            "`grainsim dataset ... --resume` to finish it)"
-        )
-    try:
-        return load(folder)
-    except (OSError, ValueError, KeyError) as exc:
-        raise UsageError(f"--dataset {folder}: unreadable ({exc})") from None
-
-
-def read_ipm_prediction(pred_dir: Path, fid: str) -> tuple[IPMOutput | None, str, Problem | None]:
-    """The IPM message of frame ``fid`` in ``pred_dir``.
-
-    Returns (message or None, file name or "", problem or None).
-    """
-    from ipm_eval import IPMOutput
-
-    present = [fid + s for s in IPM_SUFFIXES if (pred_dir / (fid + s)).exists()]
-    if not present:
-        names = " or ".join(fid + s for s in IPM_SUFFIXES)
-        return None, "", Problem(fid, names, "missing", "ipm", "no prediction file")
-    if len(present) > 1:
-        reason = f"both {' and '.join(present)} exist; keep one"
-        return None, present[0], Problem(fid, present[0], "malformed", "ipm", reason)
-    name = present[0]
-    path = pred_dir / name
-    try:
-        if name.endswith(".npz"):
-            with path.open("rb") as f:
-                if f.read(4) != _ZIP_MAGIC:
-                    raise ValueError("not an .npz (zip) file")
-            with zipfile.ZipFile(path):  # a broken archive fails here, file closed
-                pass
-            message = IPMOutput.from_npz(path)
-        else:
-            message = IPMOutput.from_json(path.read_bytes())
-    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        return None, name, Problem(fid, name, "malformed", "ipm", _one_line(exc))
-    return message, name, None
-
-
-def read_disparity_prediction(
-    pred_dir: Path, fid: str, shape: tuple[int, int] | None
-) -> tuple[np.ndarray | None, str, Problem | None]:
-    """The predicted disparity of frame ``fid``, (H, W) float px, NaN = no estimate.
-
-    ``shape``: the ground truth's (H, W), or None when the dataset holds no disparity.
-    Returns (disparity or None, file name or "", problem or None); no file is no problem.
-    """
-    from grainsim.datasets import kitti_decode
-
-    stem = f"{fid}_disparity"
-    present = [stem + s for s in DISPARITY_SUFFIXES if (pred_dir / (stem + s)).exists()]
-    if not present:
-        return None, "", None
-    name = present[0]
-    if len(present) > 1:
-        reason = f"both {' and '.join(present)} exist; keep one"
-        return None, name, Problem(fid, name, "malformed", "disparity", reason)
-    if shape is None:
-        reason = "the dataset holds no ground-truth disparity (no stereo camera)"
-        return None, name, Problem(fid, name, "malformed", "disparity", reason)
-    path = pred_dir / name
-    try:
-        if name.endswith(".png"):
-            import cv2
-
-            coded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if coded is None or coded.dtype != np.uint16 or coded.ndim != 2:
-                what = "unreadable" if coded is None else f"{coded.dtype} {coded.shape}"
-                raise ValueError(f"expected a 16-bit grey KITTI PNG, got {what}")
-            disparity = kitti_decode(coded).astype(np.float64)
-        else:
-            array = np.load(path, allow_pickle=False)
-            if not isinstance(array, np.ndarray) or array.dtype.kind not in "fiu":
-                raise ValueError("expected a float .npy array of disparities, px")
-            disparity = array.astype(np.float64)
-    except (OSError, ValueError, EOFError) as exc:
-        return None, name, Problem(fid, name, "malformed", "disparity", _one_line(exc))
-    if disparity.shape != shape:
-        reason = f"shape {disparity.shape}, but the ground truth is {shape} (H, W)"
-        return None, name, Problem(fid, name, "malformed", "disparity", reason)
-    return disparity, name, None
-
-
-def _unmatched(pred_dir: Path, frame_ids: Sequence[str], skip: set[str]) -> list[Problem]:
-    expected = {fid + s for fid in frame_ids for s in IPM_SUFFIXES}
-    expected |= {f"{fid}_disparity{s}" for fid in frame_ids for s in DISPARITY_SUFFIXES}
-    suffixes = set(IPM_SUFFIXES) | set(DISPARITY_SUFFIXES)
-    return [
-        Problem("", p.name, "unmatched", "", "belongs to no frame of the dataset (ignored)")
-        for p in sorted(pred_dir.iterdir(), key=lambda p: p.name)
-        if p.suffix in suffixes
-        and not p.name.startswith(".")
-        and p.name not in expected
-        and p.name not in skip
-    ]
-
-
-# -- scoring --------------------------------------------------------------------------------
-
-
-def _no_disparity() -> dict[str, Any]:
-    """The disparity columns of a frame without a disparity: NaN figures, zero counts."""
-    out: dict[str, Any] = {}
-    for r in DISPARITY_REGIONS:
-        out.update({f"{r}_{n}": math.nan for n in _DISPARITY_FIGURES})
-        out.update({f"{r}_{n}": 0 for n in _DISPARITY_COUNTS})
-    return out
-
-
-def score_frame(
-    message: IPMOutput,
-    truth_m: np.ndarray,
-    true_cell: tuple[int, int] | None,
-    p: int,
-    q: int,
-) -> dict[str, Any]:
-    """The IPM figures of one frame.
-
-    message: the :class:`ipm_eval.IPMOutput` predicted. truth_m: (32, 18) float32
-    ground-truth heights above the near rim, m, NaN = no truth. true_cell: the true impact
-    cell or None. p, q: Eq. 6.11 half-window along and across the cart, cells.
-    """
-    from ipm_eval.metrics.errors import confidently_wrong, heightmap_errors, neighbourhood_mae
-
-    err = heightmap_errors(message.heights_m, truth_m)
-    row: dict[str, Any] = {
-        "status": message.status,
-        "timestamp_s": message.timestamp_s,
-        **asdict(err),
-    }
-    row["confidently_wrong"] = confidently_wrong(message.status, err.mae_m)
-    cell = message.impact_cell
-    row["impact_cell"] = cell
-    row["impact_cell_error_cells"] = (
-        math.hypot(cell[0] - true_cell[0], cell[1] - true_cell[1])
-        if cell is not None and true_cell is not None
-        else math.nan
-    )
-    if true_cell is not None:
-        nb = neighbourhood_mae(message.heights_m, truth_m, true_cell, p, q)
-        row["neighbourhood_mae_m"] = nb.mae_m
-        row["neighbourhood_n_available"] = nb.n_available
-    else:
-        row["neighbourhood_mae_m"] = math.nan
-        row["neighbourhood_n_available"] = 0
-    return row
-
-
-def score_disparity(
-    disparity_px: np.ndarray, truth_px: np.ndarray, grain: np.ndarray
-) -> dict[str, Any]:
-    """D1 and bad-2 of one frame, over all valid ground-truth pixels and the grain ones.
-
-    disparity_px: (H, W) float predicted disparity, px, NaN = no estimate. truth_px: (H, W)
-    float32 ground truth, px, NaN = invalid. grain: (H, W) bool, grain pixels.
-    """
-    from ipm_eval.metrics.errors import bad_n, d1_all
-
-    out: dict[str, Any] = {}
-    for region in DISPARITY_REGIONS:
-        valid = np.isfinite(truth_px) & (np.nan_to_num(truth_px, nan=0.0) > 0)
-        if region == "grain":
-            valid &= grain
-        d1 = d1_all(disparity_px, truth_px, valid)
-        bad = bad_n(disparity_px, truth_px, valid, BAD_N_THRESHOLD_PX)
-        out.update(
-            {
-                f"{region}_d1": d1.d1,
-                f"{region}_d1_with_missing": d1.d1_with_missing,
-                f"{region}_density": d1.density,
-                f"{region}_epe_px": d1.epe_px,
-                f"{region}_bad2": bad.bad,
-                f"{region}_n_gt": d1.n_gt,
-                f"{region}_n_estimated": d1.n_estimated,
-                f"{region}_n_outliers": d1.n_outliers,
-                f"{region}_n_bad2": bad.n_bad,
-            }
-        )
-    return out
-
-
-def _grain_label(dataset_dir: Path) -> int | None:
-    try:
-        legend = json.loads((dataset_dir / "labels_legend.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    ids = [int(k) for k, v in legend.items() if isinstance(v, dict) and v.get("name") == "grain"]
-    return ids[0] if ids else None
-
-
-def score_predictions(
-    dataset_dir: str | Path,
-    predictions_dir: str | Path,
-    *,
-    p: int = DEFAULT_P,
-    q: int = DEFAULT_Q,
-    camera: str | None = None,
-    progress: bool = False,
-    skip_names: Sequence[str] = (DEFAULT_OUT_NAME, Path(DEFAULT_OUT_NAME).stem + ".csv"),
-) -> Scores:
-    """Score the prediction files in ``predictions_dir`` against the dataset ``dataset_dir``.
-
-    Parameters
-    ----------
-    p, q:
-        Eq. 6.11 half-window along and across the cart, cells (non-negative).
-    camera:
-        The stereo camera a ``_disparity`` file belongs to (default: the dataset's first).
-    progress:
-        Show a progress bar on stderr.
-    skip_names:
-        Files of the predictions folder not to list as unmatched (the scores files).
-
-    Raises :class:`UsageError` (nothing read beyond the first problem) when the dataset is
-    not a finished grainsim dataset, the predictions folder does not exist, p / q are not
-    non-negative ints or the camera is not the dataset's.
-    """
-    from grainsim.progress import Progress
-
-    for name, v in (("--p", p), ("--q", q)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise UsageError(f"{name} must be a non-negative integer (cells), got {v!r}")
-    data = open_dataset(dataset_dir)
-    pred_dir = Path(predictions_dir)
-    if not pred_dir.is_dir():
-        what = "does not exist" if not pred_dir.exists() else "is not a directory"
-        raise UsageError(f"--predictions {pred_dir}: {what}")
-    cameras = list(data.info.get("cameras", []))
-    if camera is not None and camera not in cameras:
-        have = ", ".join(cameras) if cameras else "none"
-        raise UsageError(f"--camera {camera!r}: not a stereo camera of the dataset (has: {have})")
-    cam = camera if camera is not None else (cameras[0] if cameras else None)
-    grain_id = _grain_label(Path(dataset_dir))
-
-    frames: list[dict[str, Any]] = []
-    problems: list[Problem] = []
-    ids: list[str] = []
-    with Progress(len(data), label="frames", enabled=progress) as bar:
-        for k in range(len(data)):
-            try:
-                frame = data[k]
-            except (OSError, ValueError, KeyError) as exc:
-                raise UsageError(
-                    f"--dataset {dataset_dir}: frame {k}: ground truth unreadable ({exc})"
-                ) from None
-            fid = frame_id(frame.index)
-            ids.append(fid)
-            row: dict[str, Any] = dict.fromkeys(FRAME_COLUMNS, math.nan)
-            row.update(
-                frame_id=fid,
-                index=frame.index,
-                t_s=frame.t_s,
-                status="",
-                n_cells=0,
-                n_truth_cells=int(np.isfinite(frame.ipm_heights_m).sum()),
-                confidently_wrong=None,
-                true_impact_cell=frame.ipm_impact_cell,
-                impact_cell=None,
-                neighbourhood_n_available=0,
-            )
-            message, name, problem = read_ipm_prediction(pred_dir, fid)
-            row["file"] = name
-            row["prediction"] = "ok" if problem is None else problem.kind
-            if problem is not None:
-                problems.append(problem)
-            if message is not None:
-                row.update(score_frame(message, frame.ipm_heights_m, frame.ipm_impact_cell, p, q))
-            sample = frame.stereo.get(cam) if cam is not None else None
-            truth_px = None if sample is None else sample.disparity_px
-            shape = None if truth_px is None else truth_px.shape
-            disparity, name, problem = read_disparity_prediction(pred_dir, fid, shape)
-            row.update(_no_disparity())
-            row["disparity_file"] = name
-            if problem is not None:
-                problems.append(problem)
-                row["disparity"] = "malformed"
-            elif disparity is None:
-                row["disparity"] = "none"
-            else:
-                assert sample is not None
-                grain = (
-                    sample.labels == grain_id
-                    if grain_id is not None
-                    else np.zeros(disparity.shape, dtype=bool)
-                )
-                row.update(score_disparity(disparity, sample.disparity_px, grain))
-                row["disparity"] = "ok"
-            frames.append(row)
-            bar.advance()
-    problems += _unmatched(pred_dir, ids, set(skip_names))
-    dataset = {
-        k: data.info.get(k) for k in ("format", "scenario", "scenario_sha256", "seed", "frames")
-    }
-    settings = {"p": p, "q": q, "camera": cam, "bad_n_threshold_px": BAD_N_THRESHOLD_PX}
-    return Scores(summarise(frames, problems), frames, problems, dataset, settings)
-
-
-def _mean(values: Sequence[float]) -> float:
-    finite = [float(v) for v in values if math.isfinite(v)]
-    return float(np.mean(finite)) if finite else math.nan
-
-
-def _share(part: float, whole: float) -> float:
-    return part / whole if whole else math.nan
-
-
-def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> dict[str, Any]:
-    """The overall figures of a per-frame table (see the module docstring)."""
-    scored = [r for r in frames if r["prediction"] == "ok"]
-    active = [r for r in scored if r["status"] == "active"]
-    wrong = sum(bool(r["confidently_wrong"]) for r in active)
-    means = {
-        key: _mean([r[key] for r in active])
-        for key in (
-            "mae_m",
-            "bias_m",
-            "rmse_m",
-            "nmad_m",
-            "coverage",
-            "share_over_15cm",
-            "neighbourhood_mae_m",
-            "impact_cell_error_cells",
-        )
-    }
-    with_disp = [r for r in frames if r["disparity"] == "ok"]
-    disparity: dict[str, Any] = {"frames": len(with_disp)}
-    for region in DISPARITY_REGIONS:
-        n_gt, n_est, n_out, n_bad = (
-            sum(int(r[f"{region}_{c}"]) for r in with_disp)
-            for c in ("n_gt", "n_estimated", "n_outliers", "n_bad2")
-        )
-        err_sum = sum(
-            r[f"{region}_epe_px"] * r[f"{region}_n_estimated"]
-            for r in with_disp
-            if r[f"{region}_n_estimated"]
-        )
-        disparity[region] = {
-            "d1": _share(n_out, n_est),
-            "d1_with_missing": _share(n_out + n_gt - n_est, n_gt),
-            "density": _share(n_est, n_gt) if n_gt else 0.0,
-            "epe_px": _share(err_sum, n_est),
-            "bad2": _share(n_bad, n_est),
-            "n_gt": n_gt,
-            "n_estimated": n_est,
-            "n_outliers": n_out,
-            "n_bad2": n_bad,
-        }
-
-    def count(kind: str, prediction: str) -> int:
-        return sum(1 for pr in problems if pr.kind == kind and pr.prediction == prediction)
-
-    return {
-        "frames": len(frames),
-        "scored_frames": len(scored),
-        "active_frames": len(active),
-        "not_ready_frames": len(scored) - len(active),
-        "not_ready_rate": _share(len(scored) - len(active), len(scored)),
-        "confidently_wrong_frames": wrong,
-        "confidently_wrong_rate": _share(wrong, len(scored)),
-        "mean_over_active_frames": means,
-        "disparity_pooled": disparity,
-        "problems": {
-            "ipm_missing": count("missing", "ipm"),
-            "ipm_malformed": count("malformed", "ipm"),
-            "disparity_malformed": count("malformed", "disparity"),
-            "unmatched": count("unmatched", ""),
-        },
-    }
-
-
-# -- output ---------------------------------------------------------------------------------
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
+#: Problem lines written to stderr before the rest are only counted (all are in the file).
+MAX_PROBLEM_LINES = 20
+#: The options of the command, by the parameter of the library they set.
+_OPTIONS = {
+    "dataset_dir": "--dataset",
+    "predictions_dir": "--predictions",
+    "p": "--p",
+    "q": "--q",
+    "camera": "--camera",
+}
 
 
 def _fmt(value: Any, scale: float = 1.0, unit: str = "") -> str:
@@ -654,15 +88,16 @@ def _cmd(args: argparse.Namespace) -> int:
     skip = {DEFAULT_OUT_NAME, Path(DEFAULT_OUT_NAME).stem + ".csv"}
     if out.parent.resolve() == pred_dir.resolve():
         skip |= {out.name, out.with_suffix(".csv").name}
-    scores = score_predictions(
-        args.dataset,
-        pred_dir,
-        p=args.p,
-        q=args.q,
-        camera=args.camera,
-        progress=not args.quiet,
-        skip_names=sorted(skip),
-    )
+    with options(**_OPTIONS):
+        scores = score_predictions(
+            args.dataset,
+            pred_dir,
+            p=args.p,
+            q=args.q,
+            camera=args.camera,
+            progress=not args.quiet,
+            skip_names=sorted(skip),
+        )
     if out.is_dir() or any(d.exists() and not d.is_dir() for d in out.parents):
         raise UsageError(f"--out {out}: cannot write a file there (a directory, or under a file)")
     for k, problem in enumerate(scores.problems):

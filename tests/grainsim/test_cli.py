@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -10,6 +11,8 @@ from pathlib import Path
 import pytest
 
 from grainsim.cli import EXIT_BAD_INPUT, main
+from grainsim.cli_args import options
+from grainsim.errors import InputError, UsageError
 from scenes import preset_names
 from scenes.scenario import PRESET_SECTIONS
 
@@ -79,4 +82,28 @@ def test_demo_with_bad_scenario_creates_nothing(tmp_path):
     result = run_cli("demo", str(bad), "--out", str(out))
     assert result.returncode == EXIT_BAD_INPUT
     assert len(result.stderr.splitlines()) == 1
+    assert not out.exists()
+
+
+def test_input_error_names_parameters_and_a_command_names_its_options_instead():
+    exc = InputError("out", " x: holds a dataset; pass ", "resume", " to continue it")
+    assert str(exc) == "out x: holds a dataset; pass resume to continue it"
+    worded = "--out x: holds a dataset; pass --resume to continue it"
+    assert exc.worded({"out": "--out", "resume": "--resume"}) == worded
+    assert exc.worded({}) == str(exc)
+    again = pickle.loads(pickle.dumps(exc))  # errors cross process pools
+    assert (type(again), again.args) == (InputError, exc.args)
+    with pytest.raises(UsageError) as info, options(out="--out"):
+        raise exc
+    assert str(info.value) == "--out x: holds a dataset; pass resume to continue it"
+    assert info.value.__cause__ is exc
+    with pytest.raises(TypeError, match="pairs"):
+        InputError("p", " must be >= 0", "q")
+
+
+def test_render_time_outside_the_scenario_names_the_option(capsys, tmp_path):
+    out = tmp_path / "out"
+    assert main(["render", "default", "--time", "-1", "--out", str(out)]) == EXIT_BAD_INPUT
+    line = "grainsim: error: --time -1.0: must be within the scenario's [0, 384] s"
+    assert capsys.readouterr().err.splitlines() == [line]
     assert not out.exists()

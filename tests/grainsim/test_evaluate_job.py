@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from grainsim.cli import EXIT_BAD_INPUT, main
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
 from grainsim.evaluate_job import (
     CONDITIONS,
     fill_state_times,
@@ -45,20 +45,45 @@ def test_fill_states_are_the_middles_of_equal_slices_of_the_unload() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"states": 0}, "--states"),
-        ({"conditions": ["day", "night"]}, "unknown or repeated condition"),
+        ({"states": 0}, "^states 0: must be an integer in"),
+        ({"conditions": ["day", "night"]}, "^conditions 'day,night': unknown or repeated"),
         ({"conditions": ["night", "night"]}, "unknown or repeated condition"),
-        ({"camera": "chase"}, "not a stereo camera"),
+        ({"camera": "chase"}, "^camera 'chase': not a stereo camera"),
         ({"camera": "nope"}, "nope"),
-        ({"lidar": "roof"}, "unknown LiDAR"),
-        ({"p": -1}, "--p"),
-        ({"resolution": (4, 720)}, "--resolution"),
+        ({"lidar": "roof"}, "^lidar 'roof': unknown LiDAR"),
+        ({"p": -1}, "^p -1: must be an integer in"),
+        ({"resolution": (4, 720)}, "^resolution 4x720: "),
     ],
 )
-def test_bad_arguments_name_what_is_wrong(kwargs: dict, match: str) -> None:
-    with pytest.raises(Exception, match=match) as info:
+def test_bad_arguments_name_the_parameter_without_option_names(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match) as info:
         make_plan(load_scenario("default"), **kwargs)
-    assert isinstance(info.value, UsageError) or type(info.value).__name__ == "ScenarioError"
+    assert isinstance(info.value, InputError) or type(info.value).__name__ == "ScenarioError"
+    assert "--" not in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("args", "line"),
+    [
+        (["--states", "0"], "grainsim: error: --states 0: must be an integer in [1, 1000]"),
+        (["--p", "40"], "grainsim: error: --p 40: must be an integer in [0, 32] cells"),
+        (
+            ["--resolution", "8x9000"],
+            "grainsim: error: --resolution 8x9000: width and height must be in [8, 8192] px",
+        ),
+        (
+            ["--lidar", "roof"],
+            "grainsim: error: --lidar 'roof': unknown LiDAR (allowed: benchmark)",
+        ),
+    ],
+)
+def test_cli_names_the_option_of_a_bad_argument(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], line: str
+) -> None:
+    out = tmp_path / "out"
+    assert main(["evaluate-frames", "default", "--out", str(out), *args]) == EXIT_BAD_INPUT
+    assert capsys.readouterr().err.splitlines() == [line]
+    assert not out.exists()
 
 
 def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(

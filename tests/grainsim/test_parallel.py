@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from grainsim.dataset_job import worker_init
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
 from grainsim.parallel import RAY_INSTALL_HINT, Executor, parallel_map
 
 
@@ -61,14 +61,14 @@ def test_parallel_map_one_shot():
     assert list(parallel_map(operator.neg, [3, 1], ordered=True)) == [(0, -3), (1, -1)]
 
 
-def test_bad_worker_count_is_a_usage_error():
-    with pytest.raises(UsageError, match=r"--workers must be an integer >= 1, got 0"):
+def test_bad_worker_count_is_an_input_error_naming_the_parameter():
+    with pytest.raises(InputError, match=r"^workers must be an integer >= 1, got 0$"):
         Executor(0)
 
 
 def test_missing_ray_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
-    with pytest.raises(UsageError) as info:
+    with pytest.raises(InputError) as info:
         Executor(ray="auto")
     message = str(info.value)
     assert "\n" not in message

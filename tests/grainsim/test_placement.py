@@ -175,6 +175,20 @@ def test_bad_arguments_exit_2_with_one_line_and_create_nothing(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_library_errors_name_the_parameter_not_the_option(tmp_path: Path) -> None:
+    from grainsim.errors import InputError
+    from grainsim.placement_study import make_plan
+
+    missing = tmp_path / "missing.yaml"
+    with pytest.raises(InputError) as info:
+        load_mounts(missing)
+    assert str(info.value) == f"path {missing}: cannot read file (No such file or directory)"
+    with pytest.raises(InputError, match=r"^states 0: must be an integer in \[1, 1000\]$"):
+        make_plan(load_scenario("default"), states=0)
+    with pytest.raises(InputError, match=r"^placements: no placements$"):
+        make_plan(load_scenario("default"), [])
+
+
 def test_out_that_is_a_file_and_unknown_scenario_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

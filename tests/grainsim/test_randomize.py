@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from grainsim.errors import UsageError
+from grainsim.errors import InputError
 from grainsim.randomize import apply, draw, load_randomize, parse_randomize, resolve_presets
 from scenes import load_scenario
 from sensors.capture import frame_rng
@@ -91,7 +91,7 @@ def spec_file(tmp_path, text):
 )
 def test_bad_spec_is_one_line_naming_file_key_value_allowed(tmp_path, text, key, value, allowed):
     path = spec_file(tmp_path, text)
-    with pytest.raises(UsageError) as info:
+    with pytest.raises(InputError) as info:
         load_randomize(path)
     message = str(info.value)
     assert "\n" not in message
@@ -100,9 +100,11 @@ def test_bad_spec_is_one_line_naming_file_key_value_allowed(tmp_path, text, key,
 
 
 def test_unreadable_and_invalid_yaml(tmp_path):
-    with pytest.raises(UsageError, match=r"cannot read file"):
-        load_randomize(tmp_path / "missing.yaml")
-    with pytest.raises(UsageError, match=r"not valid YAML at line 2, column 1"):
+    missing = tmp_path / "missing.yaml"
+    with pytest.raises(InputError, match=r"^path .*missing\.yaml: cannot read file") as info:
+        load_randomize(missing)
+    assert info.value.worded({"path": "--randomize"}).startswith(f"--randomize {missing}: ")
+    with pytest.raises(InputError, match=r"not valid YAML at line 2, column 1"):
         load_randomize(spec_file(tmp_path, "a: [\n"))
 
 

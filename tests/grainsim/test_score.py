@@ -18,10 +18,12 @@ import pytest
 
 import grainsim.datasets
 import grainsim.score_job
+import grainsim.scoring
 from grainsim.cli import main
-from grainsim.errors import EXIT_BAD_INPUT
+from grainsim.dataset_format import DATASET_FORMAT
+from grainsim.errors import EXIT_BAD_INPUT, InputError
 from grainsim.evaluate_job import DEFAULT_P, DEFAULT_Q, ipm_figures
-from grainsim.score_job import DATASET_FORMAT, FRAME_COLUMNS, frame_id, score_predictions
+from grainsim.score_job import FRAME_COLUMNS, frame_id, score_predictions
 from ipm_eval import IPMOutput
 
 FRAMES = 3
@@ -374,8 +376,8 @@ def test_output_is_the_same_bytes_twice_and_the_csv_is_the_json_table(
 def test_docstring_reference_predictor_runs(dataset, tmp_path):
     pred = tmp_path / "pred"
     pred.mkdir()
-    tests = doctest.DocTestFinder().find(grainsim.score_job, "score_job")
-    module_doc = next(t for t in tests if t.name == "score_job")
+    tests = doctest.DocTestFinder().find(grainsim.scoring, "scoring")
+    module_doc = next(t for t in tests if t.name == "scoring")
     assert module_doc.examples, "the module docstring lost its example"
     module_doc.globs.update(dataset_dir=str(dataset), pred_dir=str(pred))
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
@@ -528,3 +530,23 @@ def test_frame_without_a_true_impact_cell_has_no_eq_6_11_figure(frames):
     row = grainsim.score_job.score_frame(message, truth, (0, 0), 3, 3)
     assert row["impact_cell_error_cells"] == 5.0  # hypot(3, 4)
     assert row["neighbourhood_n_available"] == 4 * 4  # window clipped at the corner
+
+
+def test_library_errors_name_the_parameter_and_the_command_its_option(dataset, tmp_path, capsys):
+    nowhere = tmp_path / "nowhere"
+    cases = [
+        ({"p": -1}, "p must be a non-negative integer (cells), got -1"),
+        ({"q": True}, "q must be a non-negative integer (cells), got True"),
+        ({"camera": "front"}, "camera 'front': not a stereo camera of the dataset (has: ipm)"),
+        ({"predictions_dir": nowhere}, f"predictions_dir {nowhere}: does not exist"),
+        ({"dataset_dir": nowhere}, f"dataset_dir {nowhere}: not a directory"),
+    ]
+    for kwargs, message in cases:
+        call = {"dataset_dir": dataset, "predictions_dir": tmp_path, **kwargs}
+        with pytest.raises(InputError) as info:
+            score_predictions(**call)
+        assert str(info.value) == message
+    assert (
+        main(["score", "--dataset", str(nowhere), "--predictions", str(tmp_path)]) == EXIT_BAD_INPUT
+    )
+    assert capsys.readouterr().err == f"grainsim: error: --dataset {nowhere}: not a directory\n"

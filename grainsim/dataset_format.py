@@ -1,0 +1,202 @@
+"""The dataset contract: what a ``grainsim dataset`` folder holds and how its files are
+named and coded. The writer (:mod:`grainsim.dataset_frame`, :mod:`grainsim.dataset_writer`),
+the loader (:mod:`grainsim.datasets`) and the scorer (:mod:`grainsim.scoring`) take every
+name, tag and scale from here.
+
+A dataset folder ``DIR`` holds :data:`DATASET_ENTRIES`: ``dataset.json`` (what identifies
+the dataset, ``format`` :data:`DATASET_FORMAT`, ``version`` :data:`DATASET_VERSION`),
+``frames/``, ``manifest.parquet`` (one row per frame), ``labels_legend.json`` (label id →
+name and colour, :func:`legend_json`) and the dataset card ``README.md``. Frame k is the
+folder ``frames/NNNNNN`` (:func:`frame_id`: six digits, zero-padded); per frame, only what
+the chosen sensors need is written:
+
+=====================  ==============================================================
+file                   content
+=====================  ==============================================================
+``CAM_left.png``       (H, W, 3) uint8 sRGB, the left image as the camera delivers it
+``CAM_right.png``      the right image
+``CAM_depth.npy``      (H, W) float32 depth along the left optical axis, m, NaN = none
+``CAM_depth.png``      the same as KITTI uint16 PNG: value = depth·256 m, 0 = invalid
+``CAM_disparity.png``  KITTI uint16 PNG: value = disparity·256 px, 0 = invalid
+``CAM_labels.png``     indexed PNG, pixel value = label id (``labels_legend.json``)
+``CAM_calib.json``     the rectified rig (:meth:`sensors.StereoCamera.to_json`)
+``CAM_calib.txt``      KITTI calib text (with ``Tr_velo_to_cam`` of the first LiDAR)
+``LIDAR.pcd``          binary PCD v0.7: x y z (m, LiDAR frame) range (m) azimuth
+                       elevation (rad) ring (uint16) label (uint8), returns only
+``heightmap.npz``      ground truth: ``z`` (nx, ny) float32 cart-frame height, m, NaN
+                       = invalid; ``valid``; ``origin_xy_m``, ``cell_xy_m`` (2,) m (the
+                       ``initial_fill: heightmap`` format); ``ipm_heights_m`` (32, 18)
+                       float32 height above the near rim, m, 5 cm steps, NaN = not seen;
+                       ``ipm_impact_cell`` (2,) int32, (-1, -1) = none
+``frame.json``         the frame's manifest row
+=====================  ==============================================================
+
+``CAM`` is a stereo camera's name (:func:`camera_file`), ``LIDAR`` a LiDAR's
+(:func:`lidar_file`). The manifest names a frame's files in columns ``file_NAME``
+(:data:`FILE_COLUMN_PREFIX`, paths relative to ``DIR``) and its poses in columns
+``T_world_NAME`` (:func:`pose_key`: 16 float64, row-major).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from render.geometry import LABEL_COLOURS, Label
+from sensors.lidar import METHODS
+
+#: Format tag and version of ``dataset.json``.
+DATASET_FORMAT = "grainsim.dataset"
+DATASET_VERSION = 1
+#: Format tag and version of the scores file ``grainsim score`` writes.
+SCORES_FORMAT = "grainsim.scores"
+SCORES_VERSION = 1
+
+#: Names at the top of a dataset folder.
+DATASET_RECORD = "dataset.json"
+FRAMES_DIR = "frames"
+MANIFEST = "manifest.parquet"
+LEGEND = "labels_legend.json"
+CARD = "README.md"
+#: Names a dataset folder holds (``--overwrite`` removes exactly these).
+DATASET_ENTRIES = (DATASET_RECORD, FRAMES_DIR, MANIFEST, LEGEND, CARD)
+
+#: A frame's manifest row, in its folder.
+FRAME_RECORD = "frame.json"
+#: A frame's ground-truth heightmap and IPM grid, and the arrays it holds.
+HEIGHTMAP_FILE = "heightmap.npz"
+HEIGHTMAP_ARRAYS = ("z", "valid", "origin_xy_m", "cell_xy_m", "ipm_heights_m", "ipm_impact_cell")
+#: ``ipm_impact_cell`` of a frame whose stream lands in no cell.
+NO_IMPACT_CELL = (-1, -1)
+#: A stereo camera's files in a frame: ``CAM_<suffix>`` (see the module docstring).
+CAMERA_FILE_SUFFIXES = (
+    "left.png",
+    "right.png",
+    "depth.npy",
+    "depth.png",
+    "disparity.png",
+    "labels.png",
+    "calib.json",
+    "calib.txt",
+)
+#: The fields of a LiDAR's PCD file, in order.
+LIDAR_FIELDS = ("x", "y", "z", "range", "azimuth", "elevation", "ring", "label")
+#: Prefix of the manifest columns holding a frame's file paths.
+FILE_COLUMN_PREFIX = "file_"
+
+#: Sensors a dataset can hold, in the order a dataset lists them.
+SENSORS = ("stereo", "lidar")
+#: The LiDAR scan method a dataset uses unless asked otherwise.
+DEFAULT_LIDAR_METHOD = "raycast"
+#: LiDAR scan methods (:data:`sensors.lidar.METHODS`), the default first.
+LIDAR_METHODS: tuple[str, ...] = (
+    DEFAULT_LIDAR_METHOD,
+    *(m for m in METHODS if m != DEFAULT_LIDAR_METHOD),
+)
+
+#: KITTI's 16-bit PNG scale: stored value = quantity · 256 (0 = invalid).
+KITTI_SCALE = 256.0
+
+
+def frame_id(index: int) -> str:
+    """The folder name of frame ``index`` under ``frames/`` (six digits, e.g. ``000042``);
+    prediction files of the frame start with it too."""
+    return f"{index:06d}"
+
+
+def frame_dir(out: str | Path, index: int) -> Path:
+    """The folder of frame ``index`` in the dataset folder ``out``."""
+    return Path(out) / FRAMES_DIR / frame_id(index)
+
+
+def frame_path(index: int, name: str) -> str:
+    """The path of file ``name`` of frame ``index``, relative to the dataset folder (as the
+    manifest and ``frame.json`` list it)."""
+    return f"{FRAMES_DIR}/{frame_id(index)}/{name}"
+
+
+def camera_file(camera: str, suffix: str) -> str:
+    """The file name of stereo camera ``camera``'s ``suffix`` (one of
+    :data:`CAMERA_FILE_SUFFIXES`), e.g. ``ipm_left.png``."""
+    if suffix not in CAMERA_FILE_SUFFIXES:
+        raise ValueError(f"suffix must be one of {', '.join(CAMERA_FILE_SUFFIXES)}, got {suffix!r}")
+    return f"{camera}_{suffix}"
+
+
+def lidar_file(lidar: str) -> str:
+    """The file name of LiDAR ``lidar``'s point cloud, e.g. ``benchmark.pcd``."""
+    return f"{lidar}.pcd"
+
+
+def frame_files(cameras: Sequence[str], lidars: Sequence[str]) -> tuple[str, ...]:
+    """The names of every file of a frame but ``frame.json``, sorted, for a dataset of
+    these stereo cameras and LiDARs (``dataset.json``'s ``cameras`` and ``lidars``)."""
+    names = [HEIGHTMAP_FILE, *(lidar_file(name) for name in lidars)]
+    names += [camera_file(cam, suffix) for cam in cameras for suffix in CAMERA_FILE_SUFFIXES]
+    return tuple(sorted(names))
+
+
+def pose_key(name: str) -> str:
+    """The manifest column (and ``frame.json`` key) of the pose of ``name`` in the world:
+    16 float64, row-major ``T_world_<name>``."""
+    return f"T_world_{name}"
+
+
+def format_problem(record: Any) -> str | None:
+    """Why a parsed ``dataset.json`` is not of :data:`DATASET_FORMAT`, or None."""
+    if isinstance(record, dict) and record.get("format") == DATASET_FORMAT:
+        return None
+    got = record.get("format") if isinstance(record, dict) else type(record).__name__
+    return f"{DATASET_RECORD} format must be {DATASET_FORMAT!r}, got {got!r}"
+
+
+# -- codings --------------------------------------------------------------------------------
+
+
+def kitti_uint16(values: np.ndarray) -> np.ndarray:
+    """(H, W) float → (H, W) uint16 KITTI encoding: round(value·256), 0 where the value
+    is NaN, <= 0 or too large for 16 bits; a valid value that would round to 0 is 1."""
+    v = np.asarray(values, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(v) & (v > 0.0) & (v * KITTI_SCALE < 65535.5)
+    coded = np.zeros(v.shape, dtype=np.uint16)
+    coded[ok] = np.clip(np.round(v[ok] * KITTI_SCALE), 1, 65535).astype(np.uint16)
+    return coded
+
+
+def kitti_decode(coded: np.ndarray) -> np.ndarray:
+    """(H, W) uint16 KITTI PNG values → (H, W) float32 quantity (value / 256; NaN where 0)."""
+    out = coded.astype(np.float32) / np.float32(KITTI_SCALE)
+    out[coded == 0] = np.nan
+    return out
+
+
+def label_name(label: Label) -> str:
+    """The name of a label in the legend, e.g. ``grain``."""
+    return label.name.lower()
+
+
+def label_palette() -> np.ndarray:
+    """(256, 3) uint8 palette of the indexed label PNGs: entry = the label id's colour
+    (:data:`render.geometry.LABEL_COLOURS`), black for ids no label has."""
+    palette = np.zeros((256, 3), dtype=np.uint8)
+    for label, colour in LABEL_COLOURS.items():
+        palette[int(label)] = colour
+    return palette
+
+
+def legend() -> dict[str, dict[str, Any]]:
+    """Label id (as text) → ``{"name": ..., "rgb": [r, g, b]}`` for every label."""
+    return {
+        str(int(label)): {"name": label_name(label), "rgb": list(LABEL_COLOURS[label])}
+        for label in Label
+    }
+
+
+def legend_json() -> str:
+    """The text of ``labels_legend.json`` (and of every label legend grainsim writes)."""
+    return json.dumps(legend(), indent=2) + "\n"
