@@ -42,7 +42,7 @@ from scenes import InitialFill, Scenario, Timeline, WorldState
 from scenes.constants import BUSHEL_M3
 
 if TYPE_CHECKING:
-    from render import Rasterizer, Raycaster
+    from render import DepthRenderer, Rasterizer, Raycaster
 
 #: Fixed zip member time of ``.npz`` files (the zip format's earliest), for stable bytes.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
@@ -275,16 +275,17 @@ def _write_frame(
             T_world_lidar = lidar.pose(world)
             lidar_poses[mount.name] = T_world_lidar
             scene = build_scene(world, lidar.virtual_cameras(world), base_dir=base_dir)
+            renderer: DepthRenderer
             if job.lidar_method == "raycast":
                 if _STATE.raycaster is None:
                     _STATE.raycaster = Raycaster(nthreads=job.threads)
-                extra: dict[str, Any] = {"raycaster": _STATE.raycaster}
+                renderer = _STATE.raycaster
             else:
                 if _STATE.raster is None:
                     _STATE.raster = Rasterizer()
-                extra = {"rasterizer": _STATE.raster}
+                renderer = _STATE.raster
             rng = r_lidar.spawn(1)[0] if k else r_lidar
-            cloud = lidar.scan(world, job.lidar_method, rng=rng, scene=scene, **extra)  # type: ignore[arg-type]
+            cloud = lidar.scan(world, rng=rng, scene=scene, renderer=renderer)
             v = cloud.valid
             fields = (
                 cloud.xyz[v, 0],
