@@ -12,7 +12,7 @@ Peer: the seed's fusion alone ran at about 15× real time in MATLAB (Table 6.2);
 ground-truth loop runs fusion's predictor, the controller and the plant. Targets:
 ``rtf_stereo_fusion_720p`` >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
 
-Peers, each the same run (the same result, :func:`ipm_eval.loop.run_loop`) over the
+Peers, each the same run (the same result, :func:`ipm_eval.loop.closed_loop.run_loop`) over the
 first :data:`PEER_DURATION_S` s, in the same process, :data:`PEER_ROUNDS` interleaved
 rounds, the best (and the median) of each: the default, every pixel formed
 (``full_frames``), every tick sensed after the last one's control (``sense_ahead`` off),

@@ -1,16 +1,24 @@
-"""``grainsim loop``: the closed unloading loop with a chosen perception
-(:func:`ipm_eval.loop.run_loop`), written out with its figures and, if asked, a rerun
-recording."""
+"""``grainsim loop``: the closed unloading loop with a chosen perception, written out with
+its figures and, if asked, a rerun recording.
+
+:func:`prepare` checks the arguments against the scenario and makes the perception once —
+a plug-in's factory is called exactly once per run, with the scenario as the run uses it
+(after ``--duration`` and ``--resolution``) — and the command runs that object in an
+:class:`ipm_eval.loop.closed_loop.ClosedLoop`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from grainsim.errors import UsageError
 from scenes import Scenario, ScenarioError, load_scenario
+
+if TYPE_CHECKING:
+    from ipm_eval.perception.sources import Perception
 
 
 def prepare(
@@ -18,9 +26,12 @@ def prepare(
     perception: str | None,
     duration_s: float | None = None,
     resolution: tuple[int, int] | None = None,
-) -> tuple[Scenario, str]:
+) -> tuple[Scenario, str, Perception]:
     """Check the arguments against the scenario before anything runs; returns the
-    scenario with the overrides applied and the perception source."""
+    scenario with the overrides applied, the perception source and the perception made
+    from it for that scenario (:func:`ipm_eval.perception.sources.make_perception`, whose
+    one-line :class:`~ipm_eval.perception.sources.PerceptionError` becomes the usage
+    error). ``resolution`` applies to the perception camera."""
     from ipm_eval.perception.sources import PerceptionError, make_perception
     from scenes.operation import PerceptionSpec
 
@@ -29,29 +40,30 @@ def prepare(
         PerceptionSpec(source=source)
     except ValueError as exc:
         raise UsageError(f"--perception {source!r}: {exc}") from None
-    try:
-        ipm = make_perception(source, scenario)
-    except PerceptionError as exc:
-        raise UsageError(str(exc)) from None
     if duration_s is not None:
         if not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
             raise UsageError(f"--duration {duration_s!r}: must be in (0, 1e6] s")
         scenario = dataclasses.replace(scenario, duration_s=duration_s)
+    if resolution is not None:
+        w, h = resolution
+        if not (8 <= w <= 8192 and 8 <= h <= 8192):
+            raise UsageError(f"--resolution {w}x{h}: width and height must be in [8, 8192]")
+        name = scenario.perception.camera
+        cams = tuple(
+            dataclasses.replace(c, width_px=w, height_px=h) if c.name == name else c
+            for c in scenario.cameras
+        )
+        scenario = dataclasses.replace(scenario, cameras=cams)
+    try:
+        ipm = make_perception(source, scenario)
+    except PerceptionError as exc:
+        raise UsageError(str(exc)) from None
     if "stereo" in ipm.sensors:
         spec = scenario.camera(scenario.perception.camera)
         if spec.baseline_m <= 0.0:
             raise ScenarioError(
                 f"{scenario.source}: perception.camera = {spec.name!r}: not a stereo camera"
             )
-        if resolution is not None:
-            w, h = resolution
-            if not (8 <= w <= 8192 and 8 <= h <= 8192):
-                raise UsageError(f"--resolution {w}x{h}: width and height must be in [8, 8192]")
-            cams = tuple(
-                dataclasses.replace(c, width_px=w, height_px=h) if c.name == spec.name else c
-                for c in scenario.cameras
-            )
-            scenario = dataclasses.replace(scenario, cameras=cams)
     if "lidar" in ipm.sensors and scenario.perception.lidar not in {
         m.name for m in scenario.lidars
     }:
@@ -59,7 +71,7 @@ def prepare(
             f"{scenario.source}: perception.lidar = {scenario.perception.lidar!r}: no such "
             f"LiDAR (lidars: {', '.join(m.name for m in scenario.lidars) or 'none'})"
         )
-    return scenario, source
+    return scenario, source, ipm
 
 
 def summary_rows(metrics: dict[str, Any]) -> list[tuple[Any, ...]]:
@@ -94,11 +106,11 @@ def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
     from grainsim.cli_args import output_dir, rerun_file, resolution
     from grainsim.progress import Progress
-    from ipm_eval.loop.closed_loop import run_loop
+    from ipm_eval.loop.closed_loop import ClosedLoop
 
     out = output_dir(args.out)
     rrd = rerun_file(args.rerun)
-    scenario, source = prepare(
+    scenario, source, perception = prepare(
         load_scenario(args.scenario), args.perception, args.duration, resolution(args.resolution)
     )
     recorder = None
@@ -109,9 +121,14 @@ def _cmd(args: argparse.Namespace) -> int:
     ticks = math.floor(scenario.duration_s * scenario.perception.rate_hz + 1e-9) + 1
     try:
         with Progress(ticks, label="ticks", enabled=not args.quiet) as progress:
-            result = run_loop(
-                scenario, source, on_tick=lambda _t: progress.advance(), recorder=recorder
+            loop = ClosedLoop(
+                scenario,
+                perception,
+                recorder=recorder,
+                on_tick=lambda _t: progress.advance(),
+                perception_name=source,
             )
+            result = loop.run()
     finally:
         if recorder is not None:
             recorder.close()

@@ -13,6 +13,9 @@ object with
 
 ``frame`` also carries what the real IPM receives over Ethernet: ``t_s``, ``cart``,
 ``T_world_cart`` (from GNSS) and ``stream`` (boot position, exit velocity, auger on).
+``grainsim loop`` calls the factory once per run, with the scenario as the run uses it;
+the optional ``reset()``, ``name`` and ``stereo_window`` are in
+:mod:`ipm_eval.perception.sources`.
 
 This one runs the reference stereo IPM and fills each unseen cell with the nearest seen
 cell of its row (a user's post-processing), so the controller sees whole rows.

@@ -1,136 +1,516 @@
 """The closed unloading loop: plant → world → sensors → perception → fusion → controller →
 plant (seed chapters 4-6).
 
-Every perception tick (``scenario.perception.rate_hz``, seed 5 Hz):
+:class:`ClosedLoop` runs it one perception tick (``scenario.perception.rate_hz``, seed
+5 Hz) at a time, in the manner of a Gymnasium environment: :meth:`ClosedLoop.reset`
+starts a run and returns tick 0's :class:`TickRecord`, each :meth:`ClosedLoop.step`
+returns the next tick's, :attr:`ClosedLoop.done` says when the last tick (the scenario's
+duration) is recorded, and :meth:`ClosedLoop.run` does all of it and returns the
+:class:`LoopResult`. :func:`run_loop` makes the perception from its name and runs it.
 
-1. The plant's state gives the world: the grain fill model's surface, Machine Sync's
-   relative position (so the boot's place over the cart), the auger's flow.
+Tick k (t = k / rate):
+
+1. The plant — the grain fill model and Machine Sync — is advanced from tick k − 1 in
+   steps of the scenario's fill time step, with the auger as commanded at tick k − 1 and
+   Machine Sync nudged as commanded then. Its state gives the world: the grain surface,
+   the boot's place over the cart, the auger's flow.
 2. GNSS (:class:`scenes.GnssPair`) measures the boot's position over the cart, as the
    unloading controller knows it (Eq. 5.1-5.4).
 3. Only what the perception asks for is produced (:mod:`ipm_eval.perception.sources`): a formed
    stereo pair (only the window of it the perception reads, when it says), a LiDAR scan,
    or the truth; inside an outage window nothing is produced and the IPM reports
-   ``not_ready``. Rendered sensors sense the next tick in a worker thread while this one
-   is perceived and controlled, on the guess that the command stays; a wrong guess is
-   sensed again, so the run is the same as sensing after the control.
-4. With ``stereo+fusion`` the fusion estimator (chapter 6) turns the message into a full
-   profile; a model-only predictor from the same start runs beside it for comparison.
-   The camera-only estimate is the last ``active`` message, held through ``not_ready``
-   frames (what a controller without fusion knows); the Eq. 6.11 MAE of each source is
-   taken every tick around the true impact cell.
-5. The fill strategy picks the row and the auger state; the movement controller sends
-   nudges to Machine Sync.
-6. The plant advances to the next tick in steps of the scenario's fill time step.
+   ``not_ready``. Rendered sensors sense tick k + 1 in a worker thread while tick k is
+   perceived and controlled, on the guess that the command stays
+   (:mod:`ipm_eval.loop.sense_ahead`); a wrong guess is sensed again, so the run is the
+   same as sensing after the control.
+4. The perception answers with the IPM message. A perception that also estimates the whole
+   profile (:class:`ipm_eval.fusion.fusing.EstimatingPerception`; ``stereo+fusion`` is the
+   stereo IPM in a :class:`~ipm_eval.fusion.fusing.FusingPerception`: the fusion
+   estimator of chapter 6 and a model-only predictor from the same start beside it) has
+   taken the message in by then; inside an outage the loop gives it the ``not_ready``
+   message. The camera-only estimate is the last ``active`` message, held through
+   ``not_ready`` frames (what a controller without fusion knows); the Eq. 6.11 MAE of
+   each source is taken every tick around the true impact cell.
+5. The unloading controller (:class:`ipm_eval.control.unloading.UnloadingController`;
+   by default the scenario's fill strategy and movement controls) gets the heights it
+   knows — the fusion estimate once it is initialised, else the message's — and answers
+   with the auger state and the Machine Sync nudges; the nudges go to Machine Sync at
+   once, the auger runs so until tick k + 1.
+6. The tick is recorded: the series row (:data:`SERIES_COLUMNS`), the recorder, the
+   ``on_tick`` callback.
 
 The run's :class:`LoopResult` holds the time series, the metrics and the seed, and writes
 itself out (``metrics.json``, ``series.csv``, figures).
+
+What stands alone is elsewhere: the run's result and metrics
+(:mod:`ipm_eval.loop.result`), GNSS and the perception LiDAR (:mod:`ipm_eval.loop.sensing`),
+the sense-ahead worker (:mod:`ipm_eval.loop.sense_ahead`), the controller
+(:mod:`ipm_eval.control.unloading`) and fusion (:mod:`ipm_eval.fusion.fusing`).
 """
 
 from __future__ import annotations
 
 import copy
-import csv
-import json
+import dataclasses
 import math
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ipm_eval.control.fill_strategy import FillController, FillStrategyConfig, row_metrics
-from ipm_eval.control.movement import BootGeometry, ClosedLoopMovement, OpenLoopMovement
+from ipm_eval.control.unloading import (
+    ScenarioUnloadingController,
+    UnloadingCommand,
+    UnloadingController,
+    boot_geometry,
+    strategy_config,
+)
+from ipm_eval.fusion.estimator import FusionEstimate
+from ipm_eval.fusion.fusing import EstimatingPerception
+from ipm_eval.loop.result import SERIES_COLUMNS, LoopResult, TickRecord, run_metrics
+from ipm_eval.loop.sense_ahead import SenseAhead
+from ipm_eval.loop.sensing import cart_lidar, gnss_boot_x
 from ipm_eval.metrics.errors import neighbourhood_mae
-from ipm_eval.metrics.records import csv_cell, json_ready
 from ipm_eval.perception.ipm_output import IPMOutput, impact_cell_of
-from ipm_eval.perception.sources import Perception, PerceptionFrame, make_perception
+from ipm_eval.perception.sources import (
+    Perception,
+    PerceptionFrame,
+    check_perception,
+    make_perception,
+)
 from scenes.constants import BUSHEL_M3
-from scenes.gnss import AntennaState, GnssPair
+from scenes.gnss import GnssPair
 from scenes.heightmap import IPM_GRID_SHAPE
 from scenes.machine_sync import MachineSync
 from scenes.scenario import Scenario
 from scenes.world import compose_world
 
-#: Columns of ``series.csv`` (one row per perception tick).
-SERIES_COLUMNS = (
-    "t_s",
-    "boot_x_m",
-    "boot_x_measured_m",
-    "desired_x_m",
-    "commanded_x_m",
-    "auger_on",
-    "reason",
-    "row",
-    "status",
-    "mae_camera_m",
-    "mae_model_only_m",
-    "mae_fusion_m",
-    "in_cart_bu",
-    "spilled_bu",
-)
+__all__ = [
+    "SERIES_COLUMNS",
+    "ClosedLoop",
+    "LoopResult",
+    "TickRecord",
+    "run_loop",
+    "strategy_config",
+]
+
+#: Stages of a tick whose wall time ``metrics["stage_wall_s"]`` adds up, s.
+STAGES = ("sensors", "perception", "fusion_and_control", "plant")
 
 
-@dataclass
-class LoopResult:
-    """One closed-loop run: ``series`` (column → list, :data:`SERIES_COLUMNS`),
-    ``metrics`` (what ``metrics.json`` holds), the seed, and the final profiles for the
-    figures ((32, 18) m rim-relative: truth, camera, fusion, model-only; None where a
-    source was not run)."""
+class ClosedLoop:
+    """The closed loop of one scenario with one perception, steppable.
 
-    scenario: str
-    perception: str
-    seed: int
-    series: dict[str, list[Any]]
-    metrics: dict[str, Any]
-    profiles: dict[str, np.ndarray | None] = field(default_factory=dict)
+    Parameters
+    ----------
+    scenario:
+        The scenario: plant, vehicles, sensors, controller settings, duration, seed.
+    perception:
+        A perception object (``sensors``, ``observe(frame)``,
+        :mod:`ipm_eval.perception.sources`; :func:`~ipm_eval.perception.sources.make_perception`
+        makes one from a name). It is reset (its ``reset()``, when it has one) at the start
+        of every run. When it is an
+        :class:`~ipm_eval.fusion.fusing.EstimatingPerception` its estimate drives the
+        controller once initialised and is scored.
+    controller:
+        An :class:`~ipm_eval.control.unloading.UnloadingController` in place of the
+        scenario's (:class:`~ipm_eval.control.unloading.ScenarioUnloadingController`);
+        called once per tick, reset at the start of every run.
+    recorder:
+        An object with ``log_tick(t_s, world, obs, estimate, frame)`` (a rerun
+        recording), or None.
+    full_frames:
+        Form every pixel of the stereo images even when the perception reads only a window
+        of them (``stereo_window``) — the same result, slower; always so with a recorder,
+        whose recording shows the images.
+    sense_ahead:
+        Sense tick k + 1 in a worker thread while tick k is perceived and controlled
+        (:mod:`ipm_eval.loop.sense_ahead`) — the same result; False senses every tick after
+        the last one's control. ``metrics["ticks_sensed_ahead"]`` counts the guesses kept.
+    on_tick:
+        Called with the time after every tick (progress), or None.
+    perception_name:
+        The name the result and its figures give the perception (default: its ``name``
+        attribute, else its type's name).
 
-    def write(self, out: Path) -> list[Path]:
-        """Write ``metrics.json``, ``series.csv`` and the figures into ``out``."""
-        out.mkdir(parents=True, exist_ok=True)
-        written = []
-        path = out / "metrics.json"
-        path.write_text(json.dumps(json_ready(self.metrics), indent=2) + "\n", encoding="utf-8")
-        written.append(path)
-        path = out / "series.csv"
-        with path.open("w", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f, lineterminator="\n")
-            writer.writerow(SERIES_COLUMNS)
-            n = len(self.series["t_s"])
-            for k in range(n):
-                writer.writerow([csv_cell(self.series[c][k], 6) for c in SERIES_COLUMNS])
-        written.append(path)
-        from ipm_eval.loop.figures import write_figures
+    The worker thread of ``sense_ahead`` lives from :meth:`reset` to the last tick; a run
+    left before its end stops it with :meth:`close` (or by using the loop as a context
+    manager).
+    """
 
-        written += write_figures(out, self)
-        return written
+    def __init__(
+        self,
+        scenario: Scenario,
+        perception: Perception,
+        controller: UnloadingController | None = None,
+        *,
+        recorder: Any | None = None,
+        full_frames: bool = False,
+        sense_ahead: bool = True,
+        on_tick: Callable[[float], None] | None = None,
+        perception_name: str | None = None,
+    ) -> None:
+        if isinstance(perception, str):
+            raise ValueError(
+                f"ClosedLoop: perception must be a perception object, got the name "
+                f"{perception!r}; make one with make_perception(name, scenario) or use run_loop"
+            )
+        if perception_name is None:
+            own = getattr(perception, "name", None)
+            perception_name = own if isinstance(own, str) else type(perception).__name__
+        self.perception = check_perception(perception, perception_name)
+        self.perception_name = perception_name
+        if controller is not None and not isinstance(controller, UnloadingController):
+            raise ValueError(
+                "ClosedLoop: controller must have reset() and update(t_s, heights_m, "
+                "perception_ok, boot_x_measured_m, impact_cell, heights_from_fusion), got "
+                f"{type(controller).__name__}"
+            )
+        self.scenario = scenario
+        self.controller: UnloadingController = (
+            ScenarioUnloadingController(scenario) if controller is None else controller
+        )
+        self.recorder = recorder
+        self.full_frames = bool(full_frames)
+        self.sense_ahead = bool(sense_ahead)
+        self.on_tick = on_tick
+        self._estimating = perception if isinstance(perception, EstimatingPerception) else None
+        spec = scenario.perception
+        #: Perception period, s.
+        self.period_s = 1.0 / spec.rate_hz
+        self._n_sub = max(1, round(self.period_s / scenario.fill.dt_s))
+        self._dt_s = self.period_s / self._n_sub
+        self._last_k = math.floor(scenario.duration_s / self.period_s + 1e-9)
+        self._started = False
+        self._done = False
+        self._ahead: SenseAhead[_Tick] | None = None
 
+    @property
+    def ticks(self) -> int:
+        """Ticks in a run: t = 0 to the scenario's duration, both included."""
+        return self._last_k + 1
 
-def _stats(values: list[float]) -> dict[str, float] | None:
-    finite = [v for v in values if math.isfinite(v)]
-    if not finite:
-        return None
-    return {"mean": float(np.mean(finite)), "max": float(np.max(finite)), "final": finite[-1]}
+    @property
+    def done(self) -> bool:
+        """Whether the run's last tick is recorded (False before :meth:`reset`)."""
+        return self._done
 
+    @property
+    def fuses(self) -> bool:
+        """Whether the perception estimates the whole profile (an
+        :class:`~ipm_eval.fusion.fusing.EstimatingPerception`)."""
+        return self._estimating is not None
 
-def strategy_config(scenario: Scenario) -> FillStrategyConfig:
-    """The fill strategy's settings from the scenario's ``controller`` section."""
-    c = scenario.controller
-    return FillStrategyConfig(
-        strategy=c.strategy,
-        target_m=c.target_m,
-        first_pass_target_m=c.target_m - c.first_pass_drop_m,
-        metric=c.metric,
-        edge_margin_m=c.edge_margin_m,
-        perception_timeout_s=c.perception_timeout_s,
-        travel_tolerance_rows=c.travel_tolerance_rows or None,
-        full_hysteresis_m=c.full_hysteresis_m,
-        angle_of_repose_deg=scenario.grain.angle_of_repose_deg,
-        n_rows=c.rows if c.rows else None,
-        row_length_m=None if c.rows else c.row_length_m,
-    )
+    # -- the run ---------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None) -> TickRecord:
+        """Start a run: the plant at the scenario's initial fill and Machine Sync at home,
+        the controller and the perception reset, the GNSS noise and the series started
+        again; then tick 0 is run and its record returned.
+
+        ``seed``: the run's seed (the sensors' per-tick streams, the GNSS noise, the
+        particles); None = ``scenario.seed``.
+        """
+        if seed is not None and (
+            isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+        ):
+            raise ValueError(
+                f"ClosedLoop.reset: seed must be an integer >= 0 or None, got {seed!r}"
+            )
+        self.close()
+        self._started = False
+        s = self.scenario
+        if seed is not None and int(seed) != s.seed:
+            s = dataclasses.replace(s, seed=int(seed))
+        self._s = s
+        spec = s.perception
+        model = s.fill_model()
+        self._initial_m3 = model.grain_volume_m3
+        self._geometry = boot_geometry(s)
+        sync = MachineSync(s.controller.machine_sync, position_m=0.0)
+        self.controller.reset()
+        perception_reset = getattr(self.perception, "reset", None)
+        if callable(perception_reset):
+            perception_reset()
+        self._gnss = GnssPair(np.random.default_rng(np.random.SeedSequence([s.seed, 1])))
+        self._flow_m3s = s.unload.flow_bu_s * BUSHEL_M3
+        self._boot_y = s.unload.boot_y_m
+        self._boot_z = s.combine.boot_height_m
+
+        self._capturer: Any = None
+        self._lidar: Callable[[Any, np.random.Generator], np.ndarray] | None = None
+        self._window_of: Callable[..., Any] | None = None
+        sensors = self.perception.sensors
+        if "stereo" in sensors:
+            from sensors.capture import StereoCapturer
+
+            base = Path(s.source).parent if s.source else None
+            self._capturer = StereoCapturer(s.camera(spec.camera), base_dir=base)
+            if not self.full_frames and self.recorder is None:
+                self._window_of = getattr(self.perception, "stereo_window", None)
+        if "lidar" in sensors:
+            self._lidar = cart_lidar(s)
+        self._truth_asked = "truth" in sensors
+        # loaded here, before the run's wall clock starts
+        from ipm_eval.perception.stereo_ipm import StreamState
+        from sensors.capture import frame_rng
+
+        self._stream_state = StreamState
+        self._frame_rng = frame_rng
+
+        self._series: dict[str, list[Any]] = {c: [] for c in SERIES_COLUMNS}
+        self._auger_on = False
+        self._nudged = False
+        self._auto_stops = 0
+        self._last_obs: IPMOutput | None = None
+        self._last_estimate: FusionEstimate | None = None
+        self._last_model_only: FusionEstimate | None = None
+        self._stage_s = dict.fromkeys(STAGES, 0.0)
+        rendered = self._capturer is not None or self._lidar is not None
+        self._ahead = (
+            SenseAhead(self._next_tick, self._capturer) if (self.sense_ahead and rendered) else None
+        )
+        self._ticks_sensed_ahead = 0
+        self._done = False
+        self._wall_start = time.perf_counter()
+        self._wall_s = math.nan
+        self._k = 0
+        self._tick = self._sense(0, _Plant(model, sync), False)
+        record = self._run_tick()
+        self._started = True
+        return record
+
+    def step(self) -> TickRecord:
+        """Run the next tick and return its record: the plant advanced one period under
+        the last command, sensed, perceived (and fused), controlled and recorded."""
+        if not self._started:
+            raise RuntimeError("ClosedLoop.step: no run started; call reset() first")
+        if self._done:
+            raise RuntimeError(
+                f"ClosedLoop.step: the run is over (tick {self._last_k} at "
+                f"{self._last_k * self.period_s:g} s recorded); call reset() to start again"
+            )
+        tick = None
+        if self._ahead is not None and self._ahead.pending:
+            tick = self._ahead.take(self._auger_on, self._nudged)
+        if tick is None:
+            tick = self._next_tick(self._k + 1, self._tick.plant, self._auger_on)
+        self._k += 1
+        self._tick = tick
+        return self._run_tick()
+
+    def run(self) -> LoopResult:
+        """The whole run: :meth:`reset` unless a run is under way (then it goes on from
+        its last tick), :meth:`step` to the end, and the :class:`LoopResult`."""
+        try:
+            if not self._started or self._done:
+                self.reset()
+            while not self._done:
+                self.step()
+        finally:
+            self.close()
+        return self.result()
+
+    def result(self) -> LoopResult:
+        """The finished run's series, metrics and final profiles."""
+        if not self._done:
+            raise RuntimeError(
+                "ClosedLoop.result: the run is not over; step() until done or call run()"
+            )
+        s, cart = self._s, self._s.cart
+        model = self._tick.plant.model
+        final_cell = impact_cell_of(model.impact_point(self._tick.boot), cart)
+        column = 0.5 * (IPM_GRID_SHAPE[1] - 1) if final_cell is None else float(final_cell[1])
+        metrics = run_metrics(
+            s,
+            model,
+            self._initial_m3,
+            self._series,
+            self._auto_stops,
+            column,
+            self._wall_s,
+            self.fuses,
+        )
+        metrics["stage_wall_s"] = dict(self._stage_s)
+        metrics["ticks_sensed_ahead"] = self._ticks_sensed_ahead
+        last_obs, est, base = self._last_obs, self._last_estimate, self._last_model_only
+        profiles: dict[str, np.ndarray | None] = {
+            "truth": IPMOutput.from_heightmap(model.heightmap, cart, "active", 0.0).heights_m,
+            "camera": None if last_obs is None else np.asarray(last_obs.heights_m),
+            "fusion": None if est is None else est.heights_m,
+            "model_only": None if base is None else base.heights_m,
+        }
+        return LoopResult(s.name, self.perception_name, s.seed, self._series, metrics, profiles)
+
+    def close(self) -> None:
+        """Stop the sense-ahead worker (waiting for it). A run under way goes on without
+        it, the same run."""
+        if self._ahead is not None:
+            self._ticks_sensed_ahead = self._ahead.kept
+            self._ahead.close()
+            self._ahead = None
+
+    def __enter__(self) -> ClosedLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- one tick --------------------------------------------------------------------------
+
+    def _sense(self, k: int, plant: _Plant, auger_on: bool, plant_s: float = 0.0) -> _Tick:
+        """Tick ``k``'s world from the plant and what the sensors make of it."""
+        frame_rng = self._frame_rng
+        s, spec = self._s, self._s.perception
+        t = k * self.period_s
+        boot = (self._geometry.boot_x_cart_m(plant.sync.position_m), self._boot_y, self._boot_z)
+        impact = plant.model.impact_point(boot)
+        surface = plant.model.heightmap
+        flow = self._flow_m3s if auger_on else 0.0
+        world = compose_world(s, t, surface, boot, flow, impact)
+        tick = _Tick(t, plant, boot, impact, surface, world, plant_s=plant_s)
+        clock = time.perf_counter()
+        if not spec.in_outage(t):
+            capturer = self._capturer
+            if capturer is not None:
+                window = None
+                if self._window_of is not None:
+                    window = self._window_of(capturer.rig(world), world.T_world_cart, s.cart)
+                tick.stereo = capturer.capture(world, frame_rng(s.seed, k), window=window)
+            if self._lidar is not None:
+                tick.lidar_points = self._lidar(world, frame_rng(s.seed, k))
+        tick.sensors_s = time.perf_counter() - clock
+        return tick
+
+    def _next_tick(self, k: int, plant: _Plant, auger_on: bool) -> _Tick:
+        """Tick ``k``: ``plant`` (tick k − 1's, nudged as commanded) advanced one period in
+        place with the auger ``auger_on``, then sensed."""
+        clock = time.perf_counter()
+        flow = self._flow_m3s if auger_on else 0.0
+        for _ in range(self._n_sub):
+            x = self._geometry.boot_x_cart_m(plant.sync.position_m)
+            plant.model.step((x, self._boot_y, self._boot_z), flow, self._dt_s)
+            plant.sync.step(self._dt_s)
+        return self._sense(k, plant, auger_on, time.perf_counter() - clock)
+
+    def _run_tick(self) -> TickRecord:
+        """Perceive, fuse, control and record the sensed tick ``self._tick``."""
+        k, tick, s = self._k, self._tick, self._s
+        spec, cart = s.perception, s.cart
+        t, world, boot, impact = tick.t, tick.world, tick.boot, tick.impact
+        plant, model = tick.plant, tick.plant.model
+        stage = self._stage_s
+        stage["sensors"] += tick.sensors_s
+        stage["plant"] += tick.plant_s
+        truth_msg = IPMOutput.from_heightmap(tick.surface, cart, "active", t, impact)
+        boot_x_measured = gnss_boot_x(self._gnss, t, world, s)
+        auger_on = self._auger_on
+        if self._ahead is not None and k < self._last_k:
+            self._ahead.submit(k + 1, plant, auger_on)
+
+        estimating = self._estimating
+        frame = None
+        fusion_s = 0.0
+        if spec.in_outage(t):
+            obs = IPMOutput.not_ready(t)
+            if estimating is not None:
+                estimating.fuse(t, obs, boot, auger_on)
+                fusion_s = estimating.fusion_wall_s
+        else:
+            truth = self._truth_asked
+            frame = PerceptionFrame(
+                t_s=t,
+                cart=cart,
+                T_world_cart=world.T_world_cart,
+                stream=self._stream_state(
+                    world.boot_world_m, world.exit_velocity_cart_mps, auger_on
+                ),
+                stereo=tick.stereo,
+                lidar_points_cart=tick.lidar_points,
+                truth=tick.surface if truth else None,
+                truth_impact_xy_m=impact if truth else None,
+                truth_ipm=truth_msg if truth else None,
+                boot_xyz_cart_m=boot,
+            )
+            clock = time.perf_counter()
+            obs = self.perception.observe(frame)
+            observe_s = time.perf_counter() - clock
+            if estimating is not None:
+                fusion_s = estimating.fusion_wall_s
+            stage["perception"] += observe_s - fusion_s
+        ok = obs.status == "active"
+        if ok:
+            self._last_obs = obs
+
+        clock = time.perf_counter()
+        est = base = None
+        if estimating is not None:
+            est, base = estimating.estimate, estimating.model_only_estimate
+            self._last_estimate, self._last_model_only = est, base
+        heights: np.ndarray | None
+        if est is not None and est.initialised:
+            heights, fused = est.heights_m, True
+        else:
+            heights, fused = (obs.heights_m if ok else None), False
+        command = self.controller.update(
+            t, heights, ok or fused, boot_x_measured, obs.impact_cell, fused
+        )
+        if not isinstance(command, UnloadingCommand):
+            raise ValueError(
+                "ClosedLoop: the controller's update() must return an UnloadingCommand, got "
+                f"{type(command).__name__}"
+            )
+        fill = command.fill
+        if auger_on and not fill.auger_on and fill.reason == "perception_lost":
+            self._auto_stops += 1
+        self._auger_on = bool(fill.auger_on)
+        self._nudged = bool(command.nudges)
+        if command.nudges:
+            plant.sync.nudge(command.nudges)
+        stage["fusion_and_control"] += fusion_s + time.perf_counter() - clock
+
+        truth_heights, cell = truth_msg.heights_m, truth_msg.impact_cell
+        p_mae, q_mae = spec.mae_window
+        mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
+        if cell is not None:
+            if self._last_obs is not None:  # camera only: the last active message, held
+                mae["camera"] = _nmae(self._last_obs.heights_m, truth_heights, cell, p_mae, q_mae)
+            if est is not None and est.initialised and base is not None:
+                mae["fusion"] = _nmae(est.heights_m, truth_heights, cell, p_mae, q_mae)
+                mae["model_only"] = _nmae(base.heights_m, truth_heights, cell, p_mae, q_mae)
+        record = TickRecord(
+            k=k,
+            t_s=t,
+            status=obs.status,
+            auger_on=self._auger_on,
+            reason=fill.reason,
+            row=fill.row,
+            desired_x_m=fill.desired_x_cart_m,
+            commanded_x_m=command.commanded_x_cart_m,
+            nudges=command.nudges,
+            boot_x_m=boot[0],
+            boot_x_measured_m=boot_x_measured,
+            mae_camera_m=mae["camera"],
+            mae_model_only_m=mae["model_only"],
+            mae_fusion_m=mae["fusion"],
+            in_cart_bu=model.grain_volume_m3 / BUSHEL_M3,
+            spilled_bu=model.spilled_m3 / BUSHEL_M3,
+            observation=obs,
+            command=command,
+        )
+        _append(self._series, **record.series_row())
+        if self.recorder is not None:
+            self.recorder.log_tick(t, world, obs, est, frame)
+        if self.on_tick is not None:
+            self.on_tick(t)
+        if k == self._last_k:
+            self.close()
+            self._wall_s = time.perf_counter() - self._wall_start
+            self._done = True
+        return record
 
 
 def run_loop(
@@ -142,244 +522,22 @@ def run_loop(
     full_frames: bool = False,
     sense_ahead: bool = True,
 ) -> LoopResult:
-    """Run the closed loop over the scenario's duration.
-
-    ``perception``: the source (default ``scenario.perception.source``). ``on_tick``: called
-    with the time after every tick (progress). ``recorder``: an object with
-    ``log_tick(t_s, world, obs, estimate, frame)`` (a rerun recording), or None.
-    ``full_frames``: form every pixel of the stereo images even when the perception
-    reads only a window of them (``stereo_window``, :mod:`ipm_eval.perception.sources`) — the
-    same result, slower; always so with a recorder, whose recording shows the images.
-    ``sense_ahead``: render and sense tick k + 1 in a worker thread while tick k is
-    perceived and controlled, on the guess that the command stays (dropped when it does
-    not) — the same result; False senses every tick after the last one's control.
-    ``metrics["ticks_sensed_ahead"]`` counts the guesses kept.
+    """Run the closed loop over the scenario's duration with the perception called
+    ``perception`` (default ``scenario.perception.source``; made by
+    :func:`~ipm_eval.perception.sources.make_perception`) and the scenario's controller.
+    The keywords are :class:`ClosedLoop`'s; the result names the perception by its source.
     """
     source = scenario.perception.source if perception is None else perception
-    fused = source == "stereo+fusion"
-    ipm: Perception = make_perception(source, scenario)
-    spec = scenario.perception
-    s = scenario
-    cart, combine, grain = s.cart, s.combine, s.grain
-    period = 1.0 / spec.rate_hz
-    n_sub = max(1, round(period / s.fill.dt_s))
-    dt = period / n_sub
-    n_ticks = math.floor(s.duration_s / period + 1e-9)
-    p_mae, q_mae = spec.mae_window
-
-    model = s.fill_model()
-    initial_m3 = model.grain_volume_m3
-    start_x = s.controller.start_x_m
-    if not math.isfinite(start_x):
-        start_x = s.unload.waypoints[0][1]
-    geometry = BootGeometry(x_boot_home_cart_m=start_x, p_home_m=0.0)
-    sync = MachineSync(s.controller.machine_sync, position_m=0.0)
-    controller = FillController(strategy_config(s), cart)
-    movement = (
-        ClosedLoopMovement(geometry, rate_hz=spec.rate_hz)
-        if s.controller.movement == "closed_loop"
-        else OpenLoopMovement(geometry)
+    loop = ClosedLoop(
+        scenario,
+        make_perception(source, scenario),
+        recorder=recorder,
+        full_frames=full_frames,
+        sense_ahead=sense_ahead,
+        on_tick=on_tick,
+        perception_name=source,
     )
-    rng = np.random.default_rng(np.random.SeedSequence([s.seed, 1]))
-    gnss = GnssPair(rng)
-    flow_m3s = s.unload.flow_bu_s * BUSHEL_M3
-    boot_y = s.unload.boot_y_m
-    boot_z = combine.boot_height_m
-    exit_v = np.array(combine.exit_velocity_cart_mps())
-
-    fusion = model_only = None
-    if fused:
-        from ipm_eval.fusion.estimator import FusionEstimator, ModelOnlyEstimator
-
-        flow0 = flow_m3s * (1.0 + spec.flow_estimate_bias)
-        kwargs: dict[str, Any] = {"exit_velocity_mps": tuple(float(v) for v in exit_v)}
-        fusion = FusionEstimator(cart, grain, flow0, **kwargs)
-        model_only = ModelOnlyEstimator(cart, grain, flow0, **kwargs)
-
-    capturer = lidar = None
-    window_of = None
-    if "stereo" in ipm.sensors:
-        from sensors.capture import StereoCapturer
-
-        base = Path(s.source).parent if s.source else None
-        capturer = StereoCapturer(s.camera(spec.camera), base_dir=base)
-        if not full_frames and recorder is None:
-            window_of = getattr(ipm, "stereo_window", None)
-    if "lidar" in ipm.sensors:
-        lidar = _lidar(s)
-
-    series: dict[str, list[Any]] = {c: [] for c in SERIES_COLUMNS}
-    auger_on = False
-    auto_stops = 0
-    ahead_kept = 0
-    last_obs: IPMOutput | None = None
-    last_fused = last_model = None
-    stage_s = dict.fromkeys(("sensors", "perception", "fusion_and_control", "plant"), 0.0)
-    from ipm_eval.perception.stereo_ipm import StreamState
-    from sensors.capture import frame_rng
-
-    def sense(k: int, plant: _Plant, auger_on: bool, plant_s: float = 0.0) -> _Tick:
-        """Tick ``k``'s world from the plant and what the sensors make of it."""
-        t = k * period
-        boot = (geometry.boot_x_cart_m(plant.sync.position_m), boot_y, boot_z)
-        impact = plant.model.impact_point(boot)
-        surface = plant.model.heightmap
-        world = compose_world(s, t, surface, boot, flow_m3s if auger_on else 0.0, impact)
-        tick = _Tick(t, plant, boot, impact, surface, world, plant_s=plant_s)
-        clock = time.perf_counter()
-        if not spec.in_outage(t):
-            if capturer is not None:
-                window = None
-                if window_of is not None:
-                    window = window_of(capturer.rig(world), world.T_world_cart, cart)
-                tick.stereo = capturer.capture(world, frame_rng(s.seed, k), window=window)
-            if lidar is not None:
-                tick.lidar_points = lidar(world, frame_rng(s.seed, k))
-        tick.sensors_s = time.perf_counter() - clock
-        return tick
-
-    def next_tick(k: int, plant: _Plant, auger_on: bool) -> _Tick:
-        """Tick ``k``: ``plant`` (tick k − 1's, nudged as commanded) advanced one period in
-        place with the auger ``auger_on``, then sensed."""
-        clock = time.perf_counter()
-        for _ in range(n_sub):
-            x = geometry.boot_x_cart_m(plant.sync.position_m)
-            plant.model.step((x, boot_y, boot_z), flow_m3s if auger_on else 0.0, dt)
-            plant.sync.step(dt)
-        return sense(k, plant, auger_on, time.perf_counter() - clock)
-
-    # Rendered sensors take most of a tick; they sense tick k + 1 in a worker while tick k
-    # is perceived and controlled, from a copy of the plant advanced as if the command
-    # stays (the auger as it was, no nudge: ~97 % of the presets' ticks). When it does not,
-    # the guess is dropped and tick k + 1 is sensed again from the true plant: the run is
-    # the same either way.
-    rendered = capturer is not None or lidar is not None
-    workers = ThreadPoolExecutor(1) if sense_ahead and rendered else None
-    wall_start = time.perf_counter()
-    tick = sense(0, _Plant(model, sync), auger_on)
-    try:
-        for k in range(n_ticks + 1):
-            t, world, boot, impact = tick.t, tick.world, tick.boot, tick.impact
-            surface, plant = tick.surface, tick.plant
-            model = plant.model
-            stage_s["sensors"] += tick.sensors_s
-            stage_s["plant"] += tick.plant_s
-            boot_x = boot[0]
-            truth_msg = IPMOutput.from_heightmap(surface, cart, "active", t, impact)
-            boot_x_measured = _gnss_boot_x(gnss, t, world, s)
-            stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, auger_on)
-            guess: tuple[Future[_Tick], bool, Any] | None = None
-            if workers is not None and k < n_ticks:
-                lens = None if capturer is None else capturer.lens_state()
-                # on a copy: the command may still change the true plant
-                guess = (workers.submit(next_tick, k + 1, plant.copy(), auger_on), auger_on, lens)
-            frame = None
-            if spec.in_outage(t):
-                obs = IPMOutput.not_ready(t)
-            else:
-                frame = PerceptionFrame(
-                    t_s=t,
-                    cart=cart,
-                    T_world_cart=world.T_world_cart,
-                    stream=stream,
-                    stereo=tick.stereo,
-                    lidar_points_cart=tick.lidar_points,
-                    truth=surface if "truth" in ipm.sensors else None,
-                    truth_impact_xy_m=impact if "truth" in ipm.sensors else None,
-                    truth_ipm=truth_msg if "truth" in ipm.sensors else None,
-                )
-                clock = time.perf_counter()
-                obs = ipm.observe(frame)
-                stage_s["perception"] += time.perf_counter() - clock
-            if obs.status == "active":
-                last_obs = obs
-            ok = obs.status == "active"
-            clock = time.perf_counter()
-
-            if fusion is not None and model_only is not None:
-                est = fusion.update(t, obs, np.array(boot), auger_on)
-                base_est = model_only.update(t, obs, np.array(boot), auger_on)
-                last_fused, last_model = est, base_est
-                heights = est.heights_m if est.initialised else (obs.heights_m if ok else None)
-                command = controller.update(
-                    t,
-                    heights,
-                    ok or est.initialised,
-                    boot_x_measured,
-                    obs.impact_cell,
-                    heights_from_fusion=est.initialised,
-                )
-            else:
-                command = controller.update(
-                    t, obs.heights_m if ok else None, ok, boot_x_measured, obs.impact_cell
-                )
-            if auger_on and not command.auger_on and command.reason == "perception_lost":
-                auto_stops += 1
-            auger_on = command.auger_on
-            nudges = movement.step(t, command.desired_x_cart_m, boot_x_measured)
-            if nudges:
-                plant.sync.nudge(nudges)
-            stage_s["fusion_and_control"] += time.perf_counter() - clock
-
-            truth = truth_msg.heights_m
-            cell = truth_msg.impact_cell
-            mae = {"camera": math.nan, "model_only": math.nan, "fusion": math.nan}
-            if cell is not None:
-                if last_obs is not None:  # camera only: the last active message, held
-                    mae["camera"] = _nmae(last_obs.heights_m, truth, cell, p_mae, q_mae)
-                if last_fused is not None and last_fused.initialised and last_model is not None:
-                    mae["fusion"] = _nmae(last_fused.heights_m, truth, cell, p_mae, q_mae)
-                    mae["model_only"] = _nmae(last_model.heights_m, truth, cell, p_mae, q_mae)
-            _append(
-                series,
-                t_s=round(t, 6),
-                boot_x_m=boot_x,
-                boot_x_measured_m=boot_x_measured,
-                desired_x_m=command.desired_x_cart_m,
-                commanded_x_m=geometry.boot_x_cart_m(movement.commanded_m),
-                auger_on=int(auger_on),
-                reason=command.reason,
-                row="" if command.row is None else command.row,
-                status=obs.status,
-                mae_camera_m=mae["camera"],
-                mae_model_only_m=mae["model_only"],
-                mae_fusion_m=mae["fusion"],
-                in_cart_bu=model.grain_volume_m3 / BUSHEL_M3,
-                spilled_bu=model.spilled_m3 / BUSHEL_M3,
-            )
-            if recorder is not None:
-                recorder.log_tick(t, world, obs, last_fused, frame)
-            if on_tick is not None:
-                on_tick(t)
-            if k == n_ticks:
-                break
-            if guess is not None:
-                job, kept_auger, lens = guess
-                sensed = job.result()
-                if auger_on == kept_auger and not nudges:
-                    tick = sensed
-                    ahead_kept += 1
-                    continue
-                if capturer is not None:
-                    capturer.restore_lens_state(lens)
-            tick = next_tick(k + 1, plant, auger_on)
-    finally:
-        if workers is not None:
-            workers.shutdown(wait=True)
-    wall_s = time.perf_counter() - wall_start
-
-    final_cell = impact_cell_of(model.impact_point((boot_x, boot_y, boot_z)), cart)
-    column = 0.5 * (IPM_GRID_SHAPE[1] - 1) if final_cell is None else float(final_cell[1])
-    metrics = _metrics(s, model, initial_m3, series, auto_stops, column, wall_s, fused)
-    metrics["stage_wall_s"] = stage_s
-    metrics["ticks_sensed_ahead"] = ahead_kept
-    profiles: dict[str, np.ndarray | None] = {
-        "truth": IPMOutput.from_heightmap(model.heightmap, cart, "active", 0.0).heights_m,
-        "camera": None if last_obs is None else np.asarray(last_obs.heights_m),
-        "fusion": None if last_fused is None else last_fused.heights_m,
-        "model_only": None if last_model is None else last_model.heights_m,
-    }
-    return LoopResult(s.name, source, s.seed, series, metrics, profiles)
+    return loop.run()
 
 
 @dataclass
@@ -417,95 +575,3 @@ def _nmae(pred: np.ndarray, truth: np.ndarray, cell: tuple[int, int], p: int, q:
 def _append(series: dict[str, list[Any]], **values: Any) -> None:
     for key, value in values.items():
         series[key].append(value)
-
-
-def _gnss_boot_x(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> float:
-    """The boot's cart-frame x as the controller measures it: both antennas' fixes (world
-    x north, y west; heading 0 = north = the travel direction), Eq. 5.1-5.4."""
-    speed = scenario.ground_speed_mps
-    combine = AntennaState(
-        float(world.T_world_combine[0, 3]), float(world.T_world_combine[1, 3]), 0.0, speed
-    )
-    tractor = AntennaState(
-        float(world.T_world_tractor[0, 3]), float(world.T_world_tractor[1, 3]), 0.0, speed
-    )
-    gnss.poll(t_s, combine, tractor)
-    boot_in_combine = (scenario.combine.boot_forward_m, scenario.combine.auger_reach_m)
-    boot_tractor = gnss.boot_in_tractor(t_s, boot_in_combine)
-    return float(boot_tractor[0] + scenario.tractor.antenna_to_cart_centre_m)
-
-
-def _lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarray]:
-    """A function world, rng → the scenario's perception LiDAR's points in the cart frame
-    ((n, 3) float64 m, returns only)."""
-    from render.meshes import build_scene, update_scene
-    from render.raycast import Raycaster
-    from sensors.lidar import Lidar
-
-    name = scenario.perception.lidar
-    mounts = {m.name: m for m in scenario.lidars}
-    if name not in mounts:
-        raise ValueError(
-            f"perception.lidar {name!r}: no such LiDAR (lidars: {', '.join(mounts) or 'none'})"
-        )
-    lidar = Lidar.from_mount_spec(mounts[name])
-    raycaster = Raycaster()
-    meshes: list[Any] = []
-
-    def scan(world: Any, rng: np.random.Generator) -> np.ndarray:
-        if meshes:
-            update_scene(meshes[0], world)
-        else:
-            meshes.append(build_scene(world))
-        cloud = lidar.scan(world, "raycast", rng=rng, scene=meshes[0], raycaster=raycaster)
-        T = np.linalg.inv(world.T_world_cart) @ lidar.pose(world)
-        p = cloud.xyz[cloud.valid]
-        return np.asarray(p @ T[:3, :3].T + T[:3, 3], dtype=np.float64)
-
-    return scan
-
-
-def _metrics(
-    s: Scenario,
-    model: Any,
-    initial_m3: float,
-    series: dict[str, list[Any]],
-    auto_stops: int,
-    impact_column: float,
-    wall_s: float,
-    fused: bool,
-) -> dict[str, Any]:
-    cart = s.cart
-    config = strategy_config(s)
-    n_rows = config.rows_for(cart)
-    truth = model.heightmap.to_ipm_grid(cart.length_m, cart.width_m)
-    rel = np.where(truth.valid, truth.z.astype(np.float64) - cart.rim_z_m, np.nan)
-    tan = math.tan(math.radians(s.grain.angle_of_repose_deg))
-    cell_w = cart.width_m / IPM_GRID_SHAPE[1]
-    edge = row_metrics(
-        rel, n_rows, "edge", impact_column=impact_column, cell_width_m=cell_w, tan_repose=tan
-    )
-    duration = float(series["t_s"][-1]) if series["t_s"] else 0.0
-    mae = {
-        "camera": _stats(series["mae_camera_m"]),
-        "model_only": _stats(series["mae_model_only_m"]) if fused else None,
-        "fusion": _stats(series["mae_fusion_m"]) if fused else None,
-    }
-    return {
-        "scenario": s.name,
-        "seed": s.seed,
-        "strategy": s.controller.strategy,
-        "movement": s.controller.movement,
-        "fill": [
-            {"row": i, "edge_height_m": float(edge[i]), "target_m": s.controller.target_m}
-            for i in range(n_rows)
-        ],
-        "bushels_loaded": (model.grain_volume_m3 - initial_m3) / BUSHEL_M3,
-        "spilled_bu": model.spilled_m3 / BUSHEL_M3,
-        "auto_stops": auto_stops,
-        "duration_s": duration,
-        "wall_s": wall_s,
-        "realtime_factor": duration / wall_s if wall_s > 0 else math.inf,
-        "mae_m": mae,
-        "not_ready_share": float(np.mean([st != "active" for st in series["status"]])),
-    }

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -38,7 +39,8 @@ def write_figures(out: Path, result: LoopResult) -> list[Path]:
         ax.set_ylabel("cell along (x)")
         fig.colorbar(im, ax=ax, shrink=0.8)
         ax = axes[1, col]
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings():  # a row never seen has no mean: NaN, not drawn
+            warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
             mean = np.nanmean(np.where(np.isfinite(heights), heights, np.nan), axis=1)
         ax.plot(np.arange(len(mean)), mean, label=name)
         truth = result.profiles.get("truth")

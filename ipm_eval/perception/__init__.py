@@ -8,6 +8,7 @@ stereo-SGBM IPM, with its cart-independent disparity steps in
 :mod:`~ipm_eval.perception.disparity` and its compiled loops in
 :mod:`~ipm_eval.perception.stereo_kernel`; :mod:`~ipm_eval.perception.lidar_benchmark` the
 LiDAR benchmark pipeline. Modules here may import ``scenes``, ``render``, ``sensors`` and
-:mod:`ipm_eval.metrics`; this ``__init__`` imports nothing, so importing the message does
-not load the renderer.
+:mod:`ipm_eval.metrics` (and, inside ``make_perception`` only,
+:mod:`ipm_eval.fusion.fusing` for ``stereo+fusion``); this ``__init__`` imports nothing, so
+importing the message does not load the renderer.
 """

@@ -6,20 +6,36 @@ answers with an :class:`~ipm_eval.perception.ipm_output.IPMOutput`. Its ``sensor
 what the loop must produce for it (``"stereo"``, ``"lidar"``, ``"truth"``), so nothing
 else is rendered: with ``ground_truth`` nothing is rendered at all.
 
+:func:`make_perception` makes a source from its name. ``stereo+fusion`` is the reference
+stereo IPM wrapped in :class:`ipm_eval.fusion.fusing.FusingPerception`, which runs the
+fusion estimator (and the model-only predictor) behind it; the loop uses its estimate
+because the object offers one (:class:`~ipm_eval.fusion.fusing.EstimatingPerception`),
+not because of its name.
+
 A user's perception plugs in as ``plugin:module:factory``: ``factory(scenario)`` returns
 an object with ``sensors`` and ``observe(frame) -> IPMOutput``. The example in
-``ipm_eval/example_plugin.py`` is one.
+``ipm_eval/example_plugin.py`` is one. The factory is called once per
+:func:`make_perception` call, and ``grainsim loop`` calls that once per run: the same
+object perceives every tick. It may also have:
 
-A stereo perception that reads only part of the images may also have
-``stereo_window(rig, T_world_cart, cart) -> (rows, columns) | None``: the slices of the
-pixels it will read of both images of the frame (None = all). The loop then forms only
-those (:meth:`sensors.capture.StereoCapturer.capture`), each pixel exactly as in the
-whole image, so the answer is the same and the frame is cheaper.
+* ``reset()``: called by the loop (:meth:`ipm_eval.loop.closed_loop.ClosedLoop.reset`) at
+  the start of every run, so a perception that keeps state between frames starts again;
+* ``name``: what a :class:`~ipm_eval.loop.closed_loop.ClosedLoop` not told otherwise calls
+  the perception in its result and figures (``grainsim loop`` and ``run_loop`` use the
+  source string);
+* ``stereo_window(rig, T_world_cart, cart) -> (rows, columns) | None`` (a stereo
+  perception that reads only part of the images): the slices of the pixels it will read
+  of both images of the frame (None = all). The loop then forms only those
+  (:meth:`sensors.capture.StereoCapturer.capture`), each pixel exactly as in the whole
+  image, so the answer is the same and the frame is cheaper.
+
+:func:`check_perception` is the one test of that contract, for made and given objects.
 """
 
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -65,6 +81,9 @@ class PerceptionFrame:
     truth_ipm:
         The message a perfect IPM sends for ``truth`` (with ``truth`` only; None when the
         frame was made by hand).
+    boot_xyz_cart_m:
+        The auger boot in the cart frame, m, as the loop's plant has it (what fusion steps
+        its model with); None when the frame was made by hand.
     """
 
     t_s: float
@@ -76,6 +95,7 @@ class PerceptionFrame:
     truth: Heightmap | None = None
     truth_impact_xy_m: tuple[float, float] | None = None
     truth_ipm: IPMOutput | None = None
+    boot_xyz_cart_m: tuple[float, float, float] | None = None
 
 
 @runtime_checkable
@@ -92,6 +112,7 @@ class Perception(Protocol):
 class GroundTruthPerception:
     """A perfect IPM: the true surface, quantised as the IPM sends it."""
 
+    name = "ground_truth"
     sensors: tuple[str, ...] = ("truth",)
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
@@ -107,6 +128,7 @@ class GroundTruthPerception:
 class StereoPerception:
     """The reference stereo-SGBM IPM (:class:`ipm_eval.perception.stereo_ipm.StereoIPM`)."""
 
+    name = "stereo"
     sensors: tuple[str, ...] = ("stereo",)
 
     def __init__(self, ipm: Any | None = None) -> None:
@@ -141,6 +163,7 @@ class LidarBenchmarkPerception:
     """The LiDAR benchmark pipeline (section 3.1.4) as an IPM: its filled heightmap on
     the IPM grid, the impact cell from the trajectory on that surface."""
 
+    name = "lidar_benchmark"
     sensors: tuple[str, ...] = ("lidar",)
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
@@ -168,21 +191,22 @@ class PerceptionError(ValueError):
 
 
 def make_perception(source: str, scenario: Scenario) -> Perception:
-    """The perception called ``source`` (``ground_truth``, ``lidar_benchmark``,
-    ``stereo``, ``stereo+fusion`` — the loop adds fusion — or ``plugin:module:factory``)."""
+    """The perception called ``source``: ``ground_truth``, ``lidar_benchmark``, ``stereo``,
+    ``stereo+fusion`` (the stereo IPM in a
+    :class:`~ipm_eval.fusion.fusing.FusingPerception` for ``scenario``) or
+    ``plugin:module:factory`` (``factory(scenario)``, called once here). Raises
+    :class:`PerceptionError` with a one-line message for anything else."""
     if source == "ground_truth":
         return GroundTruthPerception()
-    if source in ("stereo", "stereo+fusion"):
+    if source == "stereo":
         return StereoPerception()
+    if source == "stereo+fusion":
+        from ipm_eval.fusion.fusing import FusingPerception
+
+        return FusingPerception.from_scenario(StereoPerception(), scenario)
     if source == "lidar_benchmark":
         return LidarBenchmarkPerception()
-    parts = source.split(":")
-    if len(parts) != 3 or parts[0] != "plugin" or not all(parts[1:]):
-        raise PerceptionError(
-            f"perception {source!r}: expected ground_truth, lidar_benchmark, stereo, "
-            "stereo+fusion or plugin:module:factory"
-        )
-    _, module_name, factory_name = parts
+    module_name, factory_name = parse_plugin(source)
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
@@ -200,15 +224,40 @@ def make_perception(source: str, scenario: Scenario) -> Perception:
         raise PerceptionError(
             f"perception {source!r}: {factory_name}(scenario) raised {type(exc).__name__}: {exc}"
         ) from exc
+    return check_perception(perception, source, made_by=factory_name)
+
+
+def parse_plugin(source: str) -> tuple[str, str]:
+    """(module, factory) of ``plugin:module:factory``; :class:`PerceptionError` for any
+    other source that is not a built-in one."""
+    parts = source.split(":")
+    if len(parts) != 3 or parts[0] != "plugin" or not all(parts[1:]):
+        raise PerceptionError(
+            f"perception {source!r}: expected ground_truth, lidar_benchmark, stereo, "
+            "stereo+fusion or plugin:module:factory"
+        )
+    return parts[1], parts[2]
+
+
+def check_perception(perception: object, source: str, made_by: str | None = None) -> Perception:
+    """``perception`` itself when it has what the loop needs — ``sensors`` naming only
+    :data:`SENSOR_KINDS` and a callable ``observe`` — else :class:`PerceptionError` naming
+    ``source`` (and ``made_by``, the factory that returned it)."""
+    what = "must be" if made_by is None else f"{made_by}() must return"
     sensors = getattr(perception, "sensors", None)
     if not callable(getattr(perception, "observe", None)) or sensors is None:
         raise PerceptionError(
-            f"perception {source!r}: {factory_name}() must return an object with `sensors` "
-            f"and `observe(frame)`, got {type(perception).__name__}"
+            f"perception {source!r}: {what} an object with `sensors` and `observe(frame)`, "
+            f"got {type(perception).__name__}"
+        )
+    if isinstance(sensors, str) or not isinstance(sensors, Iterable):
+        raise PerceptionError(
+            f"perception {source!r}: `sensors` must be a tuple of any of "
+            f"{', '.join(SENSOR_KINDS)}, got {sensors!r}"
         )
     unknown = sorted(set(sensors) - set(SENSOR_KINDS))
     if unknown:
         raise PerceptionError(
             f"perception {source!r}: unknown sensors {unknown}; allowed: {', '.join(SENSOR_KINDS)}"
         )
-    return perception  # type: ignore[no-any-return]
+    return perception  # type: ignore[return-value]

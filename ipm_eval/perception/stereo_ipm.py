@@ -43,7 +43,8 @@ Status ``not_ready`` also when the share of the opening's pixels with a valid di
 is below ``min_valid_share`` (textureless, all-invalid disparity), when no cell is seen,
 and when SGBM's window is no wider than the columns it cannot match (reason
 ``narrower_than_search_range``: images of 128 px or less with the default 128
-disparities, where OpenCV's SGBM fails to allocate). The call never raises on such images, and heights are finite exactly where the mask is True.
+disparities, where OpenCV's SGBM fails to allocate). The call never raises on such
+images, and heights are finite exactly where the mask is True.
 """
 
 from __future__ import annotations

@@ -1,0 +1,59 @@
+"""What the loop measures besides the perception's own sensors: the boot's position by
+GNSS as the unloading controller knows it (Eq. 5.1-5.4), and the perception LiDAR's scan
+in the cart frame."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from scenes.gnss import AntennaState, GnssPair
+from scenes.scenario import Scenario
+
+
+def gnss_boot_x(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> float:
+    """The boot's cart-frame x as the controller measures it: both antennas' fixes (world
+    x north, y west; heading 0 = north = the travel direction), Eq. 5.1-5.4."""
+    speed = scenario.ground_speed_mps
+    combine = AntennaState(
+        float(world.T_world_combine[0, 3]), float(world.T_world_combine[1, 3]), 0.0, speed
+    )
+    tractor = AntennaState(
+        float(world.T_world_tractor[0, 3]), float(world.T_world_tractor[1, 3]), 0.0, speed
+    )
+    gnss.poll(t_s, combine, tractor)
+    boot_in_combine = (scenario.combine.boot_forward_m, scenario.combine.auger_reach_m)
+    boot_tractor = gnss.boot_in_tractor(t_s, boot_in_combine)
+    return float(boot_tractor[0] + scenario.tractor.antenna_to_cart_centre_m)
+
+
+def cart_lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarray]:
+    """A function world, rng → the scenario's perception LiDAR's points in the cart frame
+    ((n, 3) float64 m, returns only)."""
+    from render.meshes import build_scene, update_scene
+    from render.raycast import Raycaster
+    from sensors.lidar import Lidar
+
+    name = scenario.perception.lidar
+    mounts = {m.name: m for m in scenario.lidars}
+    if name not in mounts:
+        raise ValueError(
+            f"perception.lidar {name!r}: no such LiDAR (lidars: {', '.join(mounts) or 'none'})"
+        )
+    lidar = Lidar.from_mount_spec(mounts[name])
+    raycaster = Raycaster()
+    meshes: list[Any] = []
+
+    def scan(world: Any, rng: np.random.Generator) -> np.ndarray:
+        if meshes:
+            update_scene(meshes[0], world)
+        else:
+            meshes.append(build_scene(world))
+        cloud = lidar.scan(world, "raycast", rng=rng, scene=meshes[0], raycaster=raycaster)
+        T = np.linalg.inv(world.T_world_cart) @ lidar.pose(world)
+        p = cloud.xyz[cloud.valid]
+        return np.asarray(p @ T[:3, :3].T + T[:3, 3], dtype=np.float64)
+
+    return scan
