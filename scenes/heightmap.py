@@ -2,15 +2,30 @@
 
 from __future__ import annotations
 
+import zipfile
+import zlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from scenes.constants import BUSHEL_M3
+from scenes.specs import file_problem
 
 #: The IPM reports a 32 × 18 grid over the cart interior: 32 cells along the cart, 18
 #: across (seed section 5.2.1).
 IPM_GRID_SHAPE = (32, 18)
+
+#: Largest side of a heightmap read from a file, cells (chosen: the longest cart a
+#: CartSpec allows, 30 m, at 1 cm cells is 3,000 cells; resampling onto the fill model's
+#: grid builds (cells × model cells) weights, which this keeps within a few hundred MB).
+MAX_HEIGHTMAP_SIDE_CELLS = 4096
+#: Largest heightmap file, bytes (chosen: a float64 z of the largest side is 134 MB).
+MAX_HEIGHTMAP_FILE_BYTES = 256 * 1024 * 1024
+#: Allowed cell sizes of a heightmap read from a file, m (chosen: below the finest fill
+#: model cell, 5 mm, and up to the longest cart, 30 m).
+HEIGHTMAP_CELL_RANGE_M = (1e-3, 30.0)
+_NPY_MAGIC = b"\x93NUMPY"
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,3 +172,94 @@ def _overlap_weights(
     lo = np.maximum(d0[:, None], s0[None, :])
     hi = np.minimum(d0[:, None] + dst_cell, s0[None, :] + src_cell)
     return np.clip(hi - lo, 0.0, None)
+
+
+def load_heightmap_npz(path: Path) -> Heightmap:
+    """The heightmap in an ``.npz`` archive (``np.savez``) holding ``z`` (nx, ny) m,
+    ``origin_xy_m`` (2,) and ``cell_xy_m`` (2,) m; NaN in ``z`` marks a cell without a
+    value. Raises ValueError (one line, without the path) for a file that is not such an
+    archive, arrays of the wrong shape or type, sides beyond
+    :data:`MAX_HEIGHTMAP_SIDE_CELLS`, cell sizes outside :data:`HEIGHTMAP_CELL_RANGE_M`,
+    an infinite height or no height at all. Array headers are checked before any array
+    is read, so a file that declares a huge array is refused without reading it."""
+    problem = file_problem(path)
+    if problem:
+        raise ValueError(problem)
+    size = path.stat().st_size
+    if size > MAX_HEIGHTMAP_FILE_BYTES:
+        raise ValueError(f"{size:,} bytes: at most {MAX_HEIGHTMAP_FILE_BYTES:,} bytes")
+    if not zipfile.is_zipfile(path):
+        raise ValueError("not an .npz archive (a zip of .npy arrays, as np.savez writes)")
+    # zipfile reports a corrupt, encrypted or oddly compressed archive by these types.
+    try:
+        with zipfile.ZipFile(path) as archive:
+            z = _npz_array(archive, "z", 2)
+            origin = _npz_array(archive, "origin_xy_m", 1, (2,))
+            cell = _npz_array(archive, "cell_xy_m", 1, (2,))
+    except (
+        OSError,
+        EOFError,
+        RuntimeError,
+        NotImplementedError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as exc:
+        raise ValueError(f"cannot read the archive ({exc})") from exc
+    if 0 in z.shape:
+        raise ValueError(f"z must have at least one cell, got shape {z.shape}")
+    if not np.all(np.isfinite(origin)):
+        raise ValueError(f"origin_xy_m must be two finite values, m, got {origin.tolist()}")
+    lo, hi = HEIGHTMAP_CELL_RANGE_M
+    if not np.all((cell >= lo) & (cell <= hi)):
+        raise ValueError(f"cell_xy_m must be two sizes in [{lo:g}, {hi:g}] m, got {cell.tolist()}")
+    if np.issubdtype(z.dtype, np.floating):
+        if np.any(np.isinf(z)):
+            raise ValueError("z holds an infinite height (NaN marks a cell without a value)")
+        if np.any(np.abs(z[np.isfinite(z)]) > np.finfo(np.float32).max):
+            raise ValueError("z holds heights beyond the float32 range, m")
+    z32 = np.asarray(z, dtype=np.float32)
+    if not np.any(np.isfinite(z32)):
+        raise ValueError("z holds no height (every cell is NaN)")
+    return Heightmap(
+        tuple(float(v) for v in origin),  # type: ignore[arg-type]
+        tuple(float(v) for v in cell),  # type: ignore[arg-type]
+        z32,
+        np.isfinite(z32),
+    )
+
+
+def _npz_array(
+    archive: zipfile.ZipFile, key: str, ndim: int, shape: tuple[int, ...] | None = None
+) -> np.ndarray:
+    """Array ``key`` of an ``.npz`` archive, as ``np.load`` finds it (a member named
+    ``key``, else ``key.npy``), with ``ndim`` dimensions (and ``shape`` when given); its
+    header is checked before the data is read."""
+    names = set(archive.namelist())
+    member = key if key in names else f"{key}.npy"
+    if member not in names:
+        shown = sorted(n.removesuffix(".npy") for n in names)
+        listed = ", ".join(shown[:8]) + (", ..." if len(shown) > 8 else "")
+        raise ValueError(f"no array {key!r} (arrays: {listed or 'none'})")
+    with archive.open(member) as fh:
+        if fh.read(len(_NPY_MAGIC)) != _NPY_MAGIC:
+            raise ValueError(f"{key} is not a .npy array")
+    with archive.open(member) as fh:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            header_shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+        elif version in ((2, 0), (3, 0)):
+            header_shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+        else:
+            raise ValueError(f"{key} is a .npy array of unknown version {version}")
+    if dtype.kind not in "fiu" or dtype.fields is not None:
+        raise ValueError(f"{key} must hold real numbers, got dtype {dtype}")
+    if shape is not None and header_shape != shape:
+        raise ValueError(f"{key} must have shape {shape}, got {header_shape}")
+    if len(header_shape) != ndim:
+        raise ValueError(f"{key} must be a {ndim}-D array, got shape {header_shape}")
+    if any(n > MAX_HEIGHTMAP_SIDE_CELLS for n in header_shape):
+        raise ValueError(
+            f"{key} has shape {header_shape}: at most {MAX_HEIGHTMAP_SIDE_CELLS} cells a side"
+        )
+    with archive.open(member) as fh:
+        return np.lib.format.read_array(fh, allow_pickle=False)

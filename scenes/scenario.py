@@ -10,15 +10,30 @@ otherwise). A section may be
 
 Everything is validated against the spec dataclasses: unknown keys (with a did-you-mean),
 wrong types and out-of-range values raise :class:`ScenarioError`, whose one-line message
-names the file, the key path, the value and what is allowed.
+names the file that set the value, the key path, the value and what is allowed. The rules
+that compare sections (the boot above the rim, the initial fill inside the cart, unique
+sensor names, the number of fill steps, the pixels of a camera) and the files a scenario
+names (an ``initial_fill`` heightmap, vehicle meshes) are checked when it is loaded.
+
+``extends`` names a scenario preset, or a scenario file by a path that is relative to the
+file that names it (it must end in ``.yaml`` or ``.yml``, or hold a ``/``).
+
+A scenario file is UTF-8 YAML with unique mapping keys. Hostile files are refused by
+limits, each a constant below: the bytes of a scenario and the files it extends
+(:data:`MAX_SCENARIO_BYTES`), the values it expands to once YAML aliases are replaced by
+their anchors' content (:data:`MAX_SCENARIO_NODES`), nesting depth
+(:data:`MAX_NESTING_DEPTH`) and the length of the ``extends`` chain
+(:data:`MAX_EXTENDS_CHAIN`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -27,12 +42,23 @@ import numpy as np
 import yaml
 
 from scenes.fill_model import CELL_RANGE_M, GrainFillModel
-from scenes.heightmap import Heightmap
+from scenes.heightmap import Heightmap, load_heightmap_npz
 from scenes.operation import ControllerSpec, PerceptionSpec
-from scenes.specs import CartSpec, CombineSpec, FloorSpec, GrainSpec, TractorSpec, bounds
+from scenes.specs import (
+    CartSpec,
+    CombineSpec,
+    FloorSpec,
+    GrainSpec,
+    SpecError,
+    TractorSpec,
+    bounds,
+    check_mesh_file,
+    file_problem,
+)
 from scenes.suggest import did_you_mean
 from scenes.unload import AugerPath
 from scenes.world import (
+    MAX_IMAGE_PIXELS,
     CameraSpec,
     DustSpec,
     LidarMountSpec,
@@ -47,9 +73,55 @@ PRESET_SECTIONS = ("cart", "combine", "tractor", "grain", "lighting")
 #: Keys a preset or scenario file may carry that are not part of the spec.
 _META_KEYS = ("summary",)
 
+# -- limits --------------------------------------------------------------------------------
+
+#: Most bytes a scenario file and every file it extends may hold together (chosen: a
+#: preset is about 2 kB and an unload logged as waypoints at 5 Hz for ten minutes about
+#: 60 kB; PyYAML's pure-Python parser reads some 100 kB a second, so a scenario at the
+#: limit still validates in seconds).
+MAX_SCENARIO_BYTES = 256 * 1024
+#: Most values a scenario may expand to once YAML aliases are replaced by their anchors'
+#: content (chosen: a scenario within MAX_SCENARIO_BYTES written out without aliases holds
+#: at most about 130,000; anchors ten deep, each aliased ten times, expand to 10^10).
+MAX_SCENARIO_NODES = 1_000_000
+#: Deepest nesting of mappings and lists, the document itself being level 1 and aliases
+#: expanded (chosen: the deepest value of a scenario, cameras[].imaging.noise.*, is at
+#: level 6; PyYAML's composer recurses per level).
+MAX_NESTING_DEPTH = 32
+#: Most files in an ``extends`` chain, the scenario file included (chosen: the presets
+#: chain at most three, quick → scenario_a → default).
+MAX_EXTENDS_CHAIN = 16
+#: Longest value shown in an error message, characters (chosen: a line a terminal shows
+#: whole; longer values are cut and end with "...").
+MAX_SHOWN_CHARS = 300
+#: Shortest fill model time step, s (chosen: 50 times finer than the finest step of the
+#: fill benchmark's knob sweep, 0.05 s, and 200 times finer than the 5 Hz control tick; a
+#: finer step only costs time).
+MIN_FILL_DT_S = 1e-3
+#: Most fill model steps of a scenario, duration_s / fill.dt_s (chosen: the default
+#: scenario takes 1,920; an unload's time series holds 48 bytes a step, 480 MB here).
+MAX_FILL_STEPS = 10_000_000
+#: Highest a heightmap's initial fill may stand above the rim, m (chosen: the highest
+#: heap the walls hold is half the narrower side times tan α above the rim, 0.74 m for
+#: corn in a 3.5 m wide cart; heights in millimetres land far above).
+HEAP_MARGIN_M = 1.5
+#: Deepest a heightmap's initial fill may lie below the lowest floor point (cart frame
+#: z = 0), m (chosen: float32 rounding and resampling leave a surface made on the floor
+#: microns below it; rim-relative heights lie decimetres below).
+FLOOR_TOLERANCE_M = 0.01
+#: What an ``initial_fill`` heightmap file holds, for error messages.
+_HEIGHTMAP_FORMAT = "expected an .npz with z (nx, ny) m, origin_xy_m (2,) and cell_xy_m (2,) m"
+#: A list index in a key path (``cameras[0]``).
+_LIST_INDEX = re.compile(r"\[\d+\]")
+
 
 class ScenarioError(ValueError):
-    """A scenario or preset file that does not validate; the message is one line."""
+    """A scenario or preset file that does not validate; the message is one line (line
+    breaks and other unprintable characters a file put into a key or a path are shown
+    escaped)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__("".join(c if c.isprintable() else repr(c)[1:-1] for c in message))
 
 
 @dataclass(frozen=True)
@@ -57,8 +129,12 @@ class InitialFill:
     """The grain in the cart at t = 0.
 
     ``empty``: none. ``level``: a flat surface at ``level_m`` above the lowest floor point
-    (cart frame z). ``heightmap``: a ``.npz`` file (path relative to the scenario file)
-    with arrays ``z`` (nx, ny) m, ``origin_xy_m`` (2,) and ``cell_xy_m`` (2,) m.
+    (cart frame z), at most at the rim. ``heightmap``: a ``.npz`` file (path relative to
+    the scenario file) with arrays ``z`` (nx, ny) m, ``origin_xy_m`` (2,) and
+    ``cell_xy_m`` (2,) m (see :func:`scenes.heightmap.load_heightmap_npz`); NaN marks a
+    cell without a value, which takes the floor. Its heights lie between the lowest floor
+    point (less :data:`FLOOR_TOLERANCE_M`) and :data:`HEAP_MARGIN_M` above the rim, and
+    at least one of them lies over the cart's interior.
     """
 
     kind: Literal["empty", "level", "heightmap"] = "empty"
@@ -71,7 +147,7 @@ class FillSettings:
     """Grain fill model knobs (the speed/accuracy trade of ``python -m benchmark fill``)."""
 
     cell_m: float = field(default=0.085, metadata=bounds(*CELL_RANGE_M, unit="m"))
-    dt_s: float = field(default=0.2, metadata=bounds(0.0, 10.0, lo_open=True, unit="s"))
+    dt_s: float = field(default=0.2, metadata=bounds(MIN_FILL_DT_S, 10.0, unit="s"))
 
 
 @dataclass(frozen=True)
@@ -144,18 +220,29 @@ class Scenario:
             floor = model.floor
             z = np.maximum(floor.z, np.float32(fill.level_m))
             return Heightmap(floor.origin_xy_m, floor.cell_xy_m, z, floor.valid)
-        path = Path(self.source).parent / fill.path if self.source else Path(fill.path)
         try:
-            with np.load(path) as data:
-                z = np.asarray(data["z"], dtype=np.float32)
-                origin = tuple(float(v) for v in data["origin_xy_m"])
-                cell = tuple(float(v) for v in data["cell_xy_m"])
-        except (OSError, KeyError, ValueError) as exc:
-            raise ScenarioError(
-                f"{self.source or '<scenario>'}: initial_fill.path: cannot read heightmap "
-                f"{str(path)!r} ({exc}); expected an .npz with z, origin_xy_m, cell_xy_m"
-            ) from exc
-        return Heightmap(origin, cell, z, np.isfinite(z))  # type: ignore[arg-type]
+            return _read_initial_heightmap(self)
+        except ValueError as exc:
+            raise ScenarioError(f"{self.source or '<scenario>'}: {exc}") from exc
+
+
+def _read_initial_heightmap(s: Scenario) -> Heightmap:
+    """The heightmap file of ``s``'s initial fill (its path is relative to the scenario
+    file); ValueError (one line, from ``initial_fill.path`` on) when it is missing or not a
+    heightmap file."""
+    fill = s.initial_fill
+    if not fill.path:
+        raise ValueError(
+            f"initial_fill.path = '': kind heightmap needs a file; {_HEIGHTMAP_FORMAT}"
+        )
+    path = Path(s.source).parent / fill.path if s.source else Path(fill.path)
+    try:
+        return load_heightmap_npz(path)
+    except ValueError as exc:
+        raise ValueError(
+            f"initial_fill.path = {_shown(fill.path)}: {exc} (resolved to {_shown(str(path))}); "
+            f"{_HEIGHTMAP_FORMAT}"
+        ) from exc
 
 
 # -- files ---------------------------------------------------------------------------------
@@ -174,8 +261,8 @@ def section_preset(section: str, name: str) -> Any:
         raise ScenarioError(
             f"preset section {section!r}: unknown (allowed: {', '.join(PRESET_SECTIONS)})"
         )
-    raw, source = _preset_section(section, name, section, "<preset>")
     merged = _Merged()
+    raw, source = _preset_section(section, name, section, "<preset>", merged)
     merged.sources[""] = source
     hints = typing.get_type_hints(Scenario)
     return _build(hints[section], raw, f"{section}.", merged)
@@ -188,13 +275,88 @@ def preset_summary(section: str | None, name: str) -> str:
     return str(raw.get("summary", ""))
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
+class _Refused(yaml.MarkedYAMLError):
+    """A YAML document PyYAML would read but a scenario may not be."""
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing duplicate mapping keys (YAML requires unique keys;
+    PyYAML would keep the last) and nesting deeper than :data:`MAX_NESTING_DEPTH` (its
+    composer recurses once per level)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self._depth >= MAX_NESTING_DEPTH:
+            raise _Refused(
+                problem=f"nested deeper than {MAX_NESTING_DEPTH} levels",
+                problem_mark=self.peek_event().start_mark,
+            )
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            first_line: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                if not isinstance(key, Hashable):
+                    continue  # SafeConstructor reports the unhashable key below
+                if key in first_line:
+                    raise _Refused(
+                        problem=f"duplicate key {_shown(key)} (first at line {first_line[key]})",
+                        problem_mark=key_node.start_mark,
+                    )
+                first_line[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def _read_yaml(path: Path, merged: _Merged | None = None) -> dict[str, Any]:
+    """The top-level mapping of a YAML file. With ``merged``, the file counts toward the
+    :data:`MAX_SCENARIO_BYTES` of the scenario being loaded."""
+    used = merged.bytes_read if merged is not None else 0
+    room = MAX_SCENARIO_BYTES - used
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as fh:
+            content = fh.read(room + 1)
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read file ({exc.strerror})") from exc
+    if len(content) > room:
+        if merged is None or not merged.first_file:
+            raise ScenarioError(
+                f"{path}: larger than {MAX_SCENARIO_BYTES:,} bytes, the most a scenario "
+                "file may hold"
+            )
+        raise ScenarioError(
+            f"{merged.first_file}: the scenario and the files it extends hold more than "
+            f"{MAX_SCENARIO_BYTES:,} bytes together, the most a scenario may hold "
+            f"(reached reading {path})"
+        )
+    if merged is not None:
+        merged.bytes_read += len(content)
+        merged.first_file = merged.first_file or str(path)
     try:
-        data = yaml.safe_load(text)
+        text = content.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{content[exc.start]:02x} at offset {exc.start}); "
+            "a scenario file is YAML in UTF-8"
+        ) from exc
+    # Universal newlines, as a file opened in text mode reads them.
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
+    try:
+        data = yaml.load(text, Loader=_ScenarioLoader)
+    except _Refused as exc:
+        mark = exc.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{path}: refused{where}: {exc.problem}") from exc
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -211,13 +373,16 @@ def _read_yaml(path: Path) -> dict[str, Any]:
 
 def _resolve_path(path_or_name: str | Path) -> Path:
     path = Path(path_or_name)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
+    problem = file_problem(path)
+    if path.suffix in (".yaml", ".yml") or problem != "no such file":
+        if problem in ("no such file", "not a regular file"):
             raise ScenarioError(f"{path}: no such scenario file")
+        if problem:
+            raise ScenarioError(f"{path}: {problem}")
         return path
     name = str(path_or_name)
     candidate = PRESET_DIR / f"{name}.yaml"
-    if candidate.is_file():
+    if not file_problem(candidate):
         return candidate
     names = preset_names()
     did = did_you_mean(name, names)
@@ -226,15 +391,48 @@ def _resolve_path(path_or_name: str | Path) -> Path:
     )
 
 
+def _resolve_extends(name: str, referrer: Path) -> Path:
+    """The file ``extends: name`` in ``referrer`` means: a path (ending in .yaml/.yml or
+    holding a /) relative to ``referrer``'s folder, or else a scenario preset."""
+    if name.endswith((".yaml", ".yml")) or "/" in name:
+        candidate = referrer.parent / name
+        problem = file_problem(candidate)
+        if problem:
+            what = "no such scenario file" if problem == "no such file" else problem
+            raise ScenarioError(
+                f"{referrer}: extends = {_shown(name)}: {what} (resolved to "
+                f"{_shown(str(candidate))}; a path is relative to the folder of the file "
+                "that names it)"
+            )
+        return candidate
+    candidate = PRESET_DIR / f"{name}.yaml"
+    if not file_problem(candidate):
+        return candidate
+    names = preset_names()
+    did = did_you_mean(name, names)
+    raise ScenarioError(
+        f"{referrer}: extends = {_shown(name)}: not a scenario preset "
+        f"(presets: {', '.join(names)}); "
+        f"a scenario file is named by a path ending in .yaml{did}"
+    )
+
+
 class _Merged:
-    """A merged raw mapping plus, for every key path, the file that set it."""
+    """A merged raw mapping plus, for every key path, the file that set it; the rank of
+    each file (0 for the scenario file, 1 for the file it extends, ...; a section preset
+    takes the rank of the file naming it) and what the load has read so far (the first
+    file, bytes and values copied, for the limits)."""
 
     def __init__(self) -> None:
         self.data: dict[str, Any] = {}
         self.sources: dict[str, str] = {}
+        self.rank: dict[str, int] = {}
+        self.bytes_read = 0
+        self.nodes = 0
+        self.first_file = ""
 
     def source_of(self, key_path: str) -> str:
-        parts = key_path.split(".")
+        parts = _LIST_INDEX.sub("", key_path).split(".")
         while parts:
             found = self.sources.get(".".join(parts))
             if found:
@@ -242,62 +440,101 @@ class _Merged:
             parts.pop()
         return self.sources.get("", "<scenario>")
 
+    def nearest_source(self, key_paths: Iterable[str]) -> str:
+        """Of the files that set ``key_paths``, the one nearest the scenario file (whose
+        value came last)."""
+        files = [self.source_of(k) for k in key_paths]
+        return min(files, key=lambda f: self.rank.get(f, len(self.rank)))
+
+    def set_rank(self, source: str, rank: int) -> None:
+        self.rank[source] = min(self.rank.get(source, rank), rank)
+
 
 def _overlay(
     target: dict[str, Any],
     patch: Mapping[str, Any],
     prefix: str,
     source: str,
-    sources: dict[str, str],
+    merged: _Merged,
+    depth: int,
 ) -> None:
-    """Deep-merge ``patch`` into ``target``, recording the source of every key set."""
+    """Deep-merge ``patch`` (whose values are at nesting level ``depth``) into ``target``,
+    recording the source of every key set."""
+    sources = merged.sources
     for key, value in patch.items():
         path = f"{prefix}{key}"
-        if isinstance(value, Mapping) and isinstance(target.get(key), dict):
-            _overlay(target[key], value, f"{path}.", source, sources)
+        old = target.get(key)
+        if isinstance(value, Mapping) and isinstance(old, dict):
+            _overlay(old, value, f"{path}.", source, merged, depth + 1)
         else:
-            target[key] = _deep_copy(value)
-            for stale in [p for p in sources if p.startswith(f"{path}.")]:
-                del sources[stale]
+            target[key] = _deep_copy(value, merged, source, path, depth)
+            # Only a mapping being replaced has key paths of its own recorded below it.
+            if isinstance(old, dict):
+                for stale in [p for p in sources if p.startswith(f"{path}.")]:
+                    del sources[stale]
         sources[path] = source
 
 
-def _deep_copy(value: Any) -> Any:
+def _deep_copy(value: Any, merged: _Merged, source: str, key_path: str, depth: int) -> Any:
+    """A copy of a YAML value at nesting level ``depth``, counted toward
+    :data:`MAX_SCENARIO_NODES` (aliases are copied out, so they count every time)."""
+    merged.nodes += 1
+    if merged.nodes > MAX_SCENARIO_NODES:
+        raise ScenarioError(
+            f"{source}: {key_path}: the scenario expands to more than {MAX_SCENARIO_NODES:,} "
+            "values (YAML aliases repeat their anchor's content each time)"
+        )
+    if depth > MAX_NESTING_DEPTH:
+        raise ScenarioError(
+            f"{source}: {key_path}: nested deeper than {MAX_NESTING_DEPTH} levels "
+            "(with YAML aliases expanded)"
+        )
     if isinstance(value, Mapping):
-        return {k: _deep_copy(v) for k, v in value.items()}
+        return {k: _deep_copy(v, merged, source, key_path, depth + 1) for k, v in value.items()}
     if isinstance(value, list):
-        return [_deep_copy(v) for v in value]
+        return [_deep_copy(v, merged, source, key_path, depth + 1) for v in value]
     return value
 
 
-def _preset_section(section: str, name: Any, where: str, source: str) -> tuple[dict, str]:
+def _preset_section(
+    section: str, name: Any, where: str, source: str, merged: _Merged
+) -> tuple[dict, str]:
     names = preset_names(section)
     if not isinstance(name, str) or name not in names:
         did = did_you_mean(name, names)
         raise ScenarioError(
-            f"{source}: {where} = {name!r}: unknown {section} preset "
+            f"{source}: {where} = {_shown(name)}: unknown {section} preset "
             f"(allowed: {', '.join(names)}){did}"
         )
     path = PRESET_DIR / section / f"{name}.yaml"
-    raw = _read_yaml(path)
+    raw = _read_yaml(path, merged)
     for key in _META_KEYS:
         raw.pop(key, None)
     return raw, str(path)
 
 
 def _merge_file(path: Path, merged: _Merged, chain: tuple[Path, ...]) -> None:
-    raw = _read_yaml(path)
-    source = str(path)
     if path.resolve() in chain:
         raise ScenarioError(f"{path}: extends: circular chain of scenario files")
+    raw = _read_yaml(path, merged)
+    source = str(path)
+    rank = len(chain)
+    merged.set_rank(source, rank)
     is_default = path.resolve() == (PRESET_DIR / "default.yaml").resolve()
     base = raw.pop("extends", None if is_default else "default")
     for key in _META_KEYS:
         raw.pop(key, None)
     if base is not None:
         if not isinstance(base, str):
-            raise ScenarioError(f"{path}: extends = {base!r}: must be a scenario name or path")
-        base_path = _resolve_relative(base, path)
+            raise ScenarioError(
+                f"{path}: extends = {_shown(base)}: must be a scenario name or path"
+            )
+        if len(chain) + 2 > MAX_EXTENDS_CHAIN:
+            raise ScenarioError(
+                f"{path}: extends = {_shown(base)}: the extends chain is longer than "
+                f"{MAX_EXTENDS_CHAIN} files"
+            )
+        base_path = _resolve_extends(base, path)
         _merge_file(base_path, merged, (*chain, path.resolve()))
     if not merged.sources:
         merged.sources[""] = source
@@ -306,29 +543,23 @@ def _merge_file(path: Path, merged: _Merged, chain: tuple[Path, ...]) -> None:
             isinstance(value, str) or (isinstance(value, Mapping) and "preset" in value)
         ):
             name = value if isinstance(value, str) else value["preset"]
-            preset_raw, preset_source = _preset_section(key, name, key, source)
+            preset_raw, preset_source = _preset_section(key, name, key, source, merged)
+            merged.set_rank(preset_source, rank)
             for stale in [p for p in merged.sources if p == key or p.startswith(f"{key}.")]:
                 del merged.sources[stale]
             merged.data[key] = {}
-            _overlay(merged.data[key], preset_raw, f"{key}.", preset_source, merged.sources)
+            _overlay(merged.data[key], preset_raw, f"{key}.", preset_source, merged, 3)
             merged.sources[key] = preset_source
             if isinstance(value, Mapping):
                 overrides = {k: v for k, v in value.items() if k != "preset"}
-                _overlay(merged.data[key], overrides, f"{key}.", source, merged.sources)
+                _overlay(merged.data[key], overrides, f"{key}.", source, merged, 3)
         elif key in PRESET_SECTIONS and isinstance(value, Mapping) and "name" not in value:
             section = merged.data.get(key)
             if isinstance(section, dict) and "name" in section:
                 section["name"] = f"{section['name']} (modified)"
-            _overlay(merged.data, {key: value}, "", source, merged.sources)
+            _overlay(merged.data, {key: value}, "", source, merged, 2)
         else:
-            _overlay(merged.data, {key: value}, "", source, merged.sources)
-
-
-def _resolve_relative(name: str, relative_to: Path) -> Path:
-    candidate = relative_to.parent / name
-    if name.endswith((".yaml", ".yml")) and candidate.is_file():
-        return candidate
-    return _resolve_path(name)
+            _overlay(merged.data, {key: value}, "", source, merged, 2)
 
 
 def load_scenario(path_or_preset_name: str | Path) -> Scenario:
@@ -340,14 +571,31 @@ def load_scenario(path_or_preset_name: str | Path) -> Scenario:
     merged = _Merged()
     _merge_file(path, merged, ())
     scenario = _build(Scenario, merged.data, "", merged)
-    return dataclasses.replace(scenario, source=str(path))
+    scenario = dataclasses.replace(scenario, source=str(path))
+    _check_scenario(scenario, merged)
+    return scenario
 
 
 # -- validation ----------------------------------------------------------------------------
 
 
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to :data:`MAX_SHOWN_CHARS`."""
+    text = repr(value)
+    return text if len(text) <= MAX_SHOWN_CHARS else f"{text[:MAX_SHOWN_CHARS]}..."
+
+
 def _fail(merged: _Merged, key_path: str, value: Any, allowed: str) -> typing.NoReturn:
-    raise ScenarioError(f"{merged.source_of(key_path)}: {key_path} = {value!r}: {allowed}")
+    raise ScenarioError(f"{merged.source_of(key_path)}: {key_path} = {_shown(value)}: {allowed}")
+
+
+def _fail_among(
+    merged: _Merged, key_path: str, value: Any, allowed: str, related: Sequence[str]
+) -> typing.NoReturn:
+    """As :func:`_fail` for a rule comparing ``key_path`` with the ``related`` key paths:
+    names the file that set the newest of them."""
+    source = merged.nearest_source([key_path, *related])
+    raise ScenarioError(f"{source}: {key_path} = {_shown(value)}: {allowed}")
 
 
 def _build(cls: type, raw: Any, prefix: str, merged: _Merged) -> Any:
@@ -369,6 +617,9 @@ def _build(cls: type, raw: Any, prefix: str, merged: _Merged) -> Any:
             values[name] = _convert(hints[name], raw[name], f, f"{prefix}{name}", merged)
     try:
         return cls(**values)
+    except SpecError as exc:
+        related = [f"{prefix}{k}" for k in exc.related]
+        _fail_among(merged, f"{prefix}{exc.key}", exc.value, exc.allowed, related)
     except (ValueError, TypeError) as exc:
         _fail(merged, where, dict(raw), str(exc))
 
@@ -397,17 +648,40 @@ def _convert(tp: Any, value: Any, f: dataclasses.Field, key_path: str, merged: _
             _fail(merged, key_path, value, "must be true or false")
         return value
     if tp in (int, float):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            _fail(merged, key_path, value, f"must be a number{_range_text(f)}")
-        if tp is int and not float(value).is_integer():
-            _fail(merged, key_path, value, f"must be an integer{_range_text(f)}")
-        number = tp(value)
-        if not np.isfinite(number) or not _in_bounds(f, number):
-            _fail(merged, key_path, value, f"must be a finite number{_range_text(f)}")
-        return number
+        return _convert_number(tp, value, f, key_path, merged)
     if origin is tuple:
         return _convert_tuple(tp, value, f, key_path, merged)
     raise TypeError(f"unsupported field type {tp!r} at {key_path}")
+
+
+def _convert_number(
+    tp: type, value: Any, f: dataclasses.Field, key_path: str, merged: _Merged
+) -> int | float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        hint = ""
+        if isinstance(value, str) and _TEXT_EXPONENT.fullmatch(value):
+            hint = f" (YAML reads {value} as text: write the mantissa with a dot, e.g. 1.0e-3)"
+        _fail(merged, key_path, value, f"must be a number{_range_text(f)}{hint}")
+    if tp is int:
+        if isinstance(value, float) and not value.is_integer():
+            _fail(merged, key_path, value, f"must be an integer{_range_text(f)}")
+        number: int | float = int(value)
+    else:
+        # A YAML integer may be too large for a float (1e309 written out).
+        if isinstance(value, int) and not abs(value) <= _FLOAT_MAX:
+            _fail(merged, key_path, value, f"must be a finite number{_range_text(f)}")
+        number = float(value)
+        if not math.isfinite(number):
+            _fail(merged, key_path, value, f"must be a finite number{_range_text(f)}")
+    if not _in_bounds(f, number):
+        kind = "an integer" if tp is int else "a finite number"
+        _fail(merged, key_path, value, f"must be {kind}{_range_text(f)}")
+    return number
+
+
+_FLOAT_MAX = float(np.finfo(np.float64).max)
+#: A number in exponent notation without a dot, which YAML 1.1 (PyYAML) reads as a string.
+_TEXT_EXPONENT = re.compile(r"[-+]?[0-9]+[eE][-+]?[0-9]+")
 
 
 def _convert_tuple(
@@ -446,4 +720,143 @@ def _range_text(f: dataclasses.Field) -> str:
     lo, hi, lo_open = spec
     unit = f.metadata.get("unit", "")
     unit_text = f" {unit}" if unit else ""
-    return f" in {'(' if lo_open else '['}{lo:g}, {hi:g}]{unit_text}"
+    return f" in {'(' if lo_open else '['}{_bound_text(lo)}, {_bound_text(hi)}]{unit_text}"
+
+
+def _bound_text(bound: float) -> str:
+    """A bound as error messages show it: integers in full, other numbers by ``g``."""
+    return str(bound) if isinstance(bound, int) else f"{bound:g}"
+
+
+# -- rules across sections -----------------------------------------------------------------
+
+
+def _check_scenario(s: Scenario, merged: _Merged) -> None:
+    """The rules that compare sections of a loaded scenario, and the files it names."""
+    _check_unique_names(s.cameras, "cameras", "camera", merged)
+    _check_unique_names(s.lidars, "lidars", "LiDAR", merged)
+    for i, cam in enumerate(s.cameras):
+        pixels = cam.width_px * cam.height_px
+        if pixels > MAX_IMAGE_PIXELS:
+            raise ScenarioError(
+                f"{merged.source_of('cameras')}: cameras[{i}] ({cam.name}): width_px × "
+                f"height_px = {cam.width_px} × {cam.height_px} = {pixels:,} px: at most "
+                f"{MAX_IMAGE_PIXELS:,} px a camera (3840 × 2160, 4K UHD)"
+            )
+    steps = s.duration_s / s.fill.dt_s
+    if steps > MAX_FILL_STEPS:
+        _fail_among(
+            merged,
+            "fill.dt_s",
+            s.fill.dt_s,
+            f"duration_s / dt_s = {s.duration_s:g} s / {s.fill.dt_s:g} s = {steps:,.0f} fill "
+            f"steps: at most {MAX_FILL_STEPS:,} (raise fill.dt_s or shorten duration_s)",
+            ["duration_s"],
+        )
+    rim = s.cart.rim_z_m
+    boot = s.combine.boot_height_m
+    if boot <= rim:
+        _fail_among(
+            merged,
+            "combine.boot_height_m",
+            boot,
+            f"the auger boot must be above the cart's rim (cart.depth_m = {rim:g} m): the "
+            "auger reaches over the wall",
+            ["cart.depth_m"],
+        )
+    fill = s.initial_fill
+    if fill.kind == "level":
+        if fill.level_m > rim:
+            _fail_among(
+                merged,
+                "initial_fill.level_m",
+                fill.level_m,
+                f"above the cart's rim (cart.depth_m = {rim:g} m); a level fill is at most the rim",
+                ["cart.depth_m"],
+            )
+    elif fill.kind == "heightmap":
+        top_m = _check_initial_heightmap(s, merged)
+        if boot <= top_m:
+            _fail_among(
+                merged,
+                "combine.boot_height_m",
+                boot,
+                f"the auger boot is inside the initial fill, whose top is at {top_m:g} m "
+                "(cart frame)",
+                ["initial_fill.path"],
+            )
+    for vehicle in ("cart", "combine", "tractor"):
+        mesh = getattr(s, vehicle).mesh
+        if mesh.path:
+            path = Path(mesh.path)
+            if not path.is_absolute() and s.source:
+                path = Path(s.source).parent / path
+            try:
+                check_mesh_file(path)
+            except ValueError as exc:
+                key = f"{vehicle}.mesh.path"
+                raise ScenarioError(
+                    f"{merged.source_of(key)}: {key} = {_shown(mesh.path)}: {exc} (resolved to "
+                    f"{_shown(str(path))})"
+                ) from exc
+
+
+def _check_unique_names(
+    sensors: Sequence[CameraSpec | LidarMountSpec], section: str, what: str, merged: _Merged
+) -> None:
+    first: dict[str, int] = {}
+    for i, sensor in enumerate(sensors):
+        j = first.setdefault(sensor.name, i)
+        if j != i:
+            _fail(
+                merged,
+                f"{section}[{i}].name",
+                sensor.name,
+                f"{section}[{j}] has this name already ({what} names must be unique)",
+            )
+
+
+def _check_initial_heightmap(s: Scenario, merged: _Merged) -> float:
+    """Check the heightmap file of ``s``'s initial fill against the cart; returns its
+    highest value, m (cart frame)."""
+    key = "initial_fill.path"
+    try:
+        hm = _read_initial_heightmap(s)
+    except ValueError as exc:
+        raise ScenarioError(f"{merged.source_of(key)}: {exc}") from exc
+    z = hm.z[hm.valid].astype(np.float64)
+    rim = s.cart.rim_z_m
+    top_m, low_m = float(z.max()), float(z.min())
+    if top_m > rim + HEAP_MARGIN_M:
+        _fail_among(
+            merged,
+            key,
+            s.initial_fill.path,
+            f"heights up to {top_m:g} m; at most {rim + HEAP_MARGIN_M:g} m, the rim "
+            f"(cart.depth_m = {rim:g} m) plus {HEAP_MARGIN_M:g} m of heap (heights are "
+            "metres in the cart frame)",
+            ["cart.depth_m"],
+        )
+    if low_m < -FLOOR_TOLERANCE_M:
+        _fail(
+            merged,
+            key,
+            s.initial_fill.path,
+            f"heights down to {low_m:g} m; the cart frame's z = 0 is the lowest floor point "
+            f"(at most {FLOOR_TOLERANCE_M:g} m below it)",
+        )
+    x, y = hm.cell_centres()
+    half_l, half_w = 0.5 * s.cart.length_m, 0.5 * s.cart.width_m
+    over_x = (x + 0.5 * hm.cell_xy_m[0] > -half_l) & (x - 0.5 * hm.cell_xy_m[0] < half_l)
+    over_y = (y + 0.5 * hm.cell_xy_m[1] > -half_w) & (y - 0.5 * hm.cell_xy_m[1] < half_w)
+    if not np.any(hm.valid & over_x[:, None] & over_y[None, :]):
+        _fail_among(
+            merged,
+            key,
+            s.initial_fill.path,
+            f"no cell with a height lies over the cart's {s.cart.length_m:g} m × "
+            f"{s.cart.width_m:g} m interior (centred on the cart frame's origin; origin_xy_m "
+            "is the centre of cell (0, 0))",
+            ["cart.length_m", "cart.width_m"],
+        )
+    return top_m

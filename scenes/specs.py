@@ -8,12 +8,30 @@ at this edge (scenario files) and radians inside the physics.
 from __future__ import annotations
 
 import math
+import stat
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
 from scenes.constants import BUSHEL_M3
+
+
+class SpecError(ValueError):
+    """A spec refuses the value of one of its fields.
+
+    ``key`` names the field, ``value`` is what it holds and ``allowed`` says what the
+    field may hold; ``related`` names the other fields of the same spec the rule compares
+    it with. The message is one line: ``key = value: allowed``.
+    """
+
+    def __init__(self, key: str, value: Any, allowed: str, related: tuple[str, ...] = ()) -> None:
+        super().__init__(f"{key} = {value!r}: {allowed}")
+        self.key = key
+        self.value = value
+        self.allowed = allowed
+        self.related = related
 
 
 def bounds(lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> Any:
@@ -42,15 +60,54 @@ class FloorSpec:
 class MeshFileSpec:
     """A user's own mesh (OBJ/STL/PLY/GLB) replacing a vehicle's built-in geometry.
 
-    ``path`` (empty = use the built-in mesh) is relative to the scenario file. The file's
-    coordinates are scaled by ``scale``, rotated by roll/pitch/yaw about x/y/z (applied
-    in that order) and then moved by ``xyz_m``, into the vehicle's own frame.
+    ``path`` (empty = use the built-in mesh) is relative to the scenario file; loading
+    a scenario checks that it names a mesh file with triangles (:func:`check_mesh_file`).
+    The file's coordinates are scaled by ``scale``, rotated by roll/pitch/yaw about x/y/z
+    (applied in that order) and then moved by ``xyz_m``, into the vehicle's own frame.
     """
 
     path: str = ""
     xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     scale: float = field(default=1.0, metadata=bounds(1e-6, 1e6))
+
+
+def file_problem(path: Path) -> str:
+    """Why ``path`` is not a regular file ("" when it is): ``no such file``, ``not a
+    regular file``, or the system's reason it cannot be looked up (a name too long, no
+    permission, a NUL character)."""
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return "no such file"
+    except OSError as exc:
+        return f"cannot look it up ({exc.strerror})"
+    except ValueError as exc:  # os.stat's answer to a path holding a NUL character
+        return f"not a path ({exc})"
+    return "" if stat.S_ISREG(mode) else "not a regular file"
+
+
+def check_mesh_file(path: Path) -> None:
+    """Raise ValueError (one line) unless ``path`` is a readable regular file holding a
+    triangle mesh as the renderer loads it (``trimesh.load_mesh``; trimesh is imported
+    only when a scenario names a mesh file)."""
+    problem = file_problem(path)
+    if problem:
+        raise ValueError(problem)
+    try:
+        with path.open("rb") as fh:
+            fh.read(1)
+    except OSError as exc:
+        raise ValueError(f"cannot read it ({exc.strerror})") from exc
+    import trimesh
+
+    try:
+        mesh = trimesh.load_mesh(path)
+    except Exception as exc:  # trimesh raises many types for malformed files
+        reason = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise ValueError(f"not a mesh file trimesh can read ({reason})") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError("the mesh file holds no triangles")
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 
 from scenes.constants import BUSHEL_M3
 from scenes.fill_model import GrainFillModel
-from scenes.specs import bounds
+from scenes.specs import SpecError, bounds
 
 
 @dataclass(frozen=True)
@@ -20,7 +20,7 @@ class AugerPath:
     ``waypoints`` are (t_s, x_m) pairs: the boot's cart-frame x, linearly interpolated in
     time and held constant beyond the ends. The boot stays at cart-frame ``boot_y_m``; its
     height is the combine's (``CombineSpec.boot_height_m``). The auger pours
-    ``flow_bu_s`` from ``start_s`` to ``stop_s``.
+    ``flow_bu_s`` from ``start_s`` to ``stop_s`` (``start_s`` <= ``stop_s``).
     """
 
     waypoints: tuple[tuple[float, float], ...] = ((0.0, 2.5), (250.0, 2.5), (384.0, -3.5))
@@ -35,6 +35,14 @@ class AugerPath:
             raise ValueError(
                 f"waypoints must be a non-empty list of (t_s, x_m) with t_s non-decreasing, "
                 f"got {self.waypoints!r}"
+            )
+        if self.start_s > self.stop_s:
+            raise SpecError(
+                "start_s",
+                self.start_s,
+                f"must not be after stop_s = {self.stop_s:g} s (the auger pours from "
+                "start_s to stop_s)",
+                related=("stop_s",),
             )
 
     def boot_xy_m(self, t_s: float) -> tuple[float, float]:

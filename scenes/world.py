@@ -15,6 +15,7 @@ so that the boot is at the unload path's cart-frame (x, y); the tractor's antenn
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
@@ -22,13 +23,32 @@ import numpy as np
 
 from scenes.heightmap import Heightmap
 from scenes.imaging import ImagingSpec
-from scenes.specs import CartSpec, CombineSpec, TractorSpec, bounds
+from scenes.specs import CartSpec, CombineSpec, SpecError, TractorSpec, bounds
 
 if TYPE_CHECKING:
     from scenes.fill_model import GrainFillModel
     from scenes.scenario import Scenario
 
 LightingKind = Literal["day", "overcast_rain", "night", "dusk_dust"]
+
+#: What a camera or LiDAR name may be: 1 to 64 ASCII letters, digits, ``_`` and ``-``,
+#: not starting with ``-``. Chosen: names become file names and column names of datasets
+#: and rerun entity paths, so they hold no path separator, no dot and nothing a shell or
+#: a command line reads as an option.
+SENSOR_NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
+#: The allowed names in words, for error messages.
+SENSOR_NAME_RULE = "1-64 characters of A-Z, a-z, 0-9, _ and -, not starting with -"
+#: Largest camera image side, px (chosen: 4096, the widest DCI 4K frame).
+MAX_IMAGE_SIDE_PX = 4096
+#: Largest camera image, px (chosen: 3840 × 2160, 4K UHD; one still of a 8192 × 8192
+#: camera needs 11.5 GB, one of 4K UHD about 1.4 GB).
+MAX_IMAGE_PIXELS = 3840 * 2160
+
+
+def check_sensor_name(name: str) -> None:
+    """Raise :class:`SpecError` unless ``name`` matches :data:`SENSOR_NAME_PATTERN`."""
+    if not (isinstance(name, str) and SENSOR_NAME_PATTERN.fullmatch(name)):
+        raise SpecError("name", name, f"must be {SENSOR_NAME_RULE}")
 
 
 @dataclass(frozen=True)
@@ -92,26 +112,38 @@ class MountSpec:
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """A pinhole camera (or the left camera of a stereo rig when ``baseline_m`` > 0)."""
+    """A pinhole camera (or the left camera of a stereo rig when ``baseline_m`` > 0).
+
+    ``name`` follows :data:`SENSOR_NAME_PATTERN`. A scenario file's cameras have unique
+    names and at most :data:`MAX_IMAGE_PIXELS` pixels each (checked by the scenario
+    loader).
+    """
 
     name: str = "camera"
     mount: MountSpec = field(default_factory=MountSpec)
-    width_px: int = field(default=1280, metadata=bounds(8, 8192, unit="px"))
-    height_px: int = field(default=720, metadata=bounds(8, 8192, unit="px"))
+    width_px: int = field(default=1280, metadata=bounds(8, MAX_IMAGE_SIDE_PX, unit="px"))
+    height_px: int = field(default=720, metadata=bounds(8, MAX_IMAGE_SIDE_PX, unit="px"))
     hfov_deg: float = field(default=90.0, metadata=bounds(1.0, 170.0, unit="deg"))
     baseline_m: float = field(default=0.0, metadata=bounds(0.0, 2.0, unit="m"))
     imaging: ImagingSpec = field(default_factory=ImagingSpec)
+
+    def __post_init__(self) -> None:
+        check_sensor_name(self.name)
 
 
 @dataclass(frozen=True)
 class LidarMountSpec:
     """A LiDAR in the scene: a ``sensors`` LiDAR preset at a mount, with optional
-    overrides of its range noise (``range_noise_m`` < 0 keeps the preset's)."""
+    overrides of its range noise (``range_noise_m`` < 0 keeps the preset's). ``name``
+    follows :data:`SENSOR_NAME_PATTERN`; a scenario file's LiDARs have unique names."""
 
     name: str = "lidar"
     preset: str = "ouster_os0_64"
     mount: MountSpec = field(default_factory=MountSpec)
     range_noise_m: float = field(default=-1.0, metadata=bounds(-1.0, 10.0, unit="m"))
+
+    def __post_init__(self) -> None:
+        check_sensor_name(self.name)
 
 
 @dataclass(frozen=True, eq=False)

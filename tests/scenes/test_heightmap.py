@@ -13,6 +13,7 @@ import pytest
 
 from scenes import IPM_GRID_SHAPE, Heightmap
 from scenes.constants import BUSHEL_M3
+from scenes.heightmap import MAX_HEIGHTMAP_SIDE_CELLS, load_heightmap_npz
 
 F32_RTOL = 1e-6
 
@@ -245,3 +246,32 @@ def test_to_ipm_grid_is_32_by_18_tiling_the_cart() -> None:
     assert not strict.valid[:, 0].any()
     assert not strict.valid[:, -1].any()
     assert strict.valid[:, 1:-1].all()
+
+
+# -- heightmap files -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_load_heightmap_npz_reads_what_np_load_reads(tmp_path, compressed: bool) -> None:
+    """The checked reader gives the arrays np.load gives, as float32 heights with NaN cells
+    invalid, from plain and compressed archives with extra members and other dtypes."""
+    rng = np.random.default_rng(3)
+    z = rng.uniform(0.0, 2.0, (7, 5)).astype(">f8")
+    z[2, 3] = np.nan
+    save = np.savez_compressed if compressed else np.savez
+    path = tmp_path / "hm.npz"
+    save(path, z=z, origin_xy_m=np.array([-3, -1], np.int16), cell_xy_m=[0.5, 0.25], extra=[1])
+    hm = load_heightmap_npz(path)
+    with np.load(path) as data:
+        expected = np.asarray(data["z"], dtype=np.float32)
+    np.testing.assert_array_equal(hm.z, expected)
+    np.testing.assert_array_equal(hm.valid, np.isfinite(expected))
+    assert (hm.origin_xy_m, hm.cell_xy_m) == ((-3.0, -1.0), (0.5, 0.25))
+
+
+def test_load_heightmap_npz_refuses_a_side_over_the_limit_before_reading(tmp_path) -> None:
+    side = MAX_HEIGHTMAP_SIDE_CELLS + 1
+    path = tmp_path / "hm.npz"
+    np.savez(path, z=np.zeros((side, 1), np.float32), origin_xy_m=[0, 0], cell_xy_m=[1, 1])
+    with pytest.raises(ValueError, match=rf"z has shape \({side}, 1\): at most 4096 cells"):
+        load_heightmap_npz(path)

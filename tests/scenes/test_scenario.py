@@ -85,7 +85,7 @@ def test_circular_extends_is_an_error(tmp_path):
         ("cart: {floor: {kind: bowl}}\n", "cart.floor.kind = 'bowl'", "flat, hopper"),
         ("seed: 1.5\n", "seed = 1.5", "integer"),
         ("seed: true\n", "seed = True", "number"),
-        ("fill: {dt_s: 0}\n", "fill.dt_s = 0", "(0, 10] s"),
+        ("fill: {dt_s: 0}\n", "fill.dt_s = 0", "[0.001, 10] s"),
         ("unload: {waypoints: [[0, 1], [5]]}\n", "unload.waypoints[1] = [5]", "2 values"),
         ("unload: {waypoints: [[5, 1], [0, 2]]}\n", "unload", "non-decreasing"),
         ("dwell: 3\n", "dwell = 3", "unknown key"),
@@ -141,9 +141,17 @@ def test_initial_fill_level_and_heightmap(tmp_path):
     assert math.isclose(model.grain_volume_m3, 0.7 * modelled_area, rel_tol=1e-6)
 
 
-def test_initial_fill_unreadable_heightmap_is_a_scenario_error(tmp_path):
-    s = load_scenario(write(tmp_path, "initial_fill: {kind: heightmap, path: missing.npz}\n"))
-    with pytest.raises(ScenarioError, match=r"initial_fill\.path"):
+def test_initial_fill_unreadable_heightmap_is_refused_when_loading(tmp_path):
+    with pytest.raises(ScenarioError, match=r"s\.yaml: initial_fill\.path = 'missing\.npz'"):
+        load_scenario(write(tmp_path, "initial_fill: {kind: heightmap, path: missing.npz}\n"))
+
+
+def test_heightmap_removed_after_loading_is_a_scenario_error(tmp_path):
+    z = np.full((10, 4), 0.7, dtype=np.float32)
+    np.savez(tmp_path / "hm.npz", z=z, origin_xy_m=[-3.825, -1.3125], cell_xy_m=[0.85, 0.875])
+    s = load_scenario(write(tmp_path, "initial_fill: {kind: heightmap, path: hm.npz}\n"))
+    (tmp_path / "hm.npz").unlink()
+    with pytest.raises(ScenarioError, match=r"initial_fill\.path = 'hm\.npz': no such file"):
         s.fill_model()
 
 
@@ -197,3 +205,31 @@ def test_source_is_not_a_file_key(tmp_path) -> None:
     with pytest.raises(ScenarioError, match=r"source = 'elsewhere\.yaml': unknown key"):
         load_scenario(path)
     assert load_scenario("default").source.endswith("default.yaml")
+
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+#: Example files that are not scenarios, and the option that reads each.
+EXAMPLES_NOT_SCENARIOS = {"mounts.yaml": "placement --mounts", "randomize.yaml": "--randomize"}
+
+
+@pytest.mark.parametrize(
+    "name",
+    sorted(p.name for p in EXAMPLES.glob("*.yaml") if p.name not in EXAMPLES_NOT_SCENARIOS),
+)
+def test_every_example_scenario_loads(name: str) -> None:
+    s = load_scenario(EXAMPLES / name)
+    assert s.source == str(EXAMPLES / name)
+    assert set(EXAMPLES_NOT_SCENARIOS) <= {p.name for p in EXAMPLES.glob("*.yaml")}
+
+
+def test_extends_path_is_relative_to_the_file_naming_it_never_the_cwd(tmp_path, monkeypatch):
+    (tmp_path / "sub").mkdir()
+    write(tmp_path, "seed: 1\n", "base.yaml")  # a decoy in the working folder
+    write(tmp_path / "sub", "seed: 2\n", "base.yaml")
+    path = write(tmp_path / "sub", "extends: base.yaml\n")
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario(path).seed == 2
+    assert load_scenario(Path("sub") / "s.yaml").seed == 2
+    # Preset names still name presets, from any file.
+    s = load_scenario(write(tmp_path / "sub", "extends: scenario_a\n", "a.yaml"))
+    assert s.cart == load_scenario("scenario_a").cart
