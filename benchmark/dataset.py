@@ -11,6 +11,21 @@ run (other work on a shared machine only ever slows a run down). The peer is two
 independent processes making every other frame, timed in the same turns. All folders must hold
 the same bytes; the benchmark says whether they do. ``--quick``: 2 frames at 160×90 of the
 first 20 s, a 16-beam LiDAR, one run.
+
+It also records where a frame's time goes and how often the render side reuses work:
+
+* the mesh cache's hit rate (``render.meshes.mesh_cache_stats``) over the timed frames, as
+  the workers saw it;
+* the per-frame cost split into scene build (``render.meshes.build_scene``, both the LiDAR's
+  and the one the stereo capture makes), stereo capture (without its scene build), LiDAR
+  scan, writing (PNG, ``.npz``, PCD, ``.npy``, text files) and the rest, measured under
+  cProfile on :data:`PROFILED_FRAMES` more frames of the 1-worker pool (the profiler's own
+  cost is in the figures; the frames/s figures above are measured without it);
+* the raycast of one LiDAR revolution on a new ``build_scene`` per frame, as the dataset
+  casts it, with a new raycaster per frame (every triangle built again) and with one
+  raycaster that reuses the geometry that did not change (``render.raycast``):
+  :data:`SCAN_FRAMES` frames :data:`SCAN_SPACING_S` apart from :data:`SCAN_START_S`, each
+  frame's best of :data:`SCAN_REPEATS` runs (:func:`scan_reuse`).
 """
 
 from __future__ import annotations
@@ -20,6 +35,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import math
 import os
 import tempfile
 import time
@@ -42,6 +58,27 @@ REPEATS = 3
 THREADS_PER_WORKER = 1
 #: Target of fps_2_workers / (2 · fps_1_worker).
 SCALING_TARGET = 0.8
+#: Frames made under cProfile for the per-frame cost split (quick: 1).
+PROFILED_FRAMES = 3
+#: Stages of the cost split, and the functions a frame's writer calls that each one is.
+STAGES = ("scene_build", "capture", "scan", "write", "other")
+_STAGE_OF_CALL = {
+    "build_scene": "scene_build",
+    "capture": "capture",
+    "scan": "scan",
+    "write_png": "write",
+    "write_npz": "write",
+    "write_pcd": "write",
+    "save": "write",
+    "write_text": "write",
+}
+#: LiDAR revolutions timed for the raycaster's reuse: frames of the default scenario this
+#: far apart from this time on (a 384-frame dataset's spacing, mid-unload), best of this
+#: many runs (quick: 3 frames, one run).
+SCAN_FRAMES = 6
+SCAN_SPACING_S = 1.0
+SCAN_START_S = 60.0
+SCAN_REPEATS = 5
 
 
 def _job(out: Path, frames: int, resolution: tuple[int, int], quick: bool) -> DatasetJob:
@@ -77,20 +114,25 @@ def _warm(executor: Any, tmp: Path, name: str, workers: int, quick: bool) -> Non
     list(executor.map(functools.partial(render_frame, warm), range(warm.frames)))
 
 
-def _frame_with_cpu(job: DatasetJob, index: int) -> tuple[dict[str, Any], float]:
-    """One frame and the CPU time its worker process spent on it, s."""
+def _frame_with_cpu(job: DatasetJob, index: int) -> tuple[dict[str, Any], float, int, int]:
+    """One frame, the CPU time its worker process spent on it, s, and the mesh-cache hits
+    and misses it made in that process."""
     from grainsim.dataset_job import render_frame
+    from render.meshes import mesh_cache_stats
 
+    before = mesh_cache_stats()
     start = time.process_time()
     row = render_frame(job, index)
-    return row, time.process_time() - start
+    cpu = time.process_time() - start
+    after = mesh_cache_stats()
+    return row, cpu, after.hits - before.hits, after.misses - before.misses
 
 
 def _timed(
     executor: Any, out: Path, frames: int, workers: int, quick: bool
-) -> tuple[float, float, str]:
-    """(frames per second, share of ``workers`` cores the workers got, output digest) of
-    one run on a warmed executor into ``out``."""
+) -> tuple[float, float, str, tuple[int, int]]:
+    """(frames per second, share of ``workers`` cores the workers got, output digest,
+    mesh-cache (hits, misses)) of one run on a warmed executor into ``out``."""
     from grainsim.dataset_job import prepare_output, write_manifest
 
     job = _job(out, frames, QUICK_RESOLUTION if quick else RESOLUTION, quick)
@@ -98,9 +140,96 @@ def _timed(
     start = time.perf_counter()
     done = [r for _, r in executor.map(functools.partial(_frame_with_cpu, job), range(frames))]
     wall = time.perf_counter() - start
-    write_manifest(Path(job.out), [row for row, _ in done])
-    cpu_share = sum(cpu for _, cpu in done) / (workers * wall)
-    return frames / wall, cpu_share, _digest(Path(job.out))
+    write_manifest(Path(job.out), [row for row, *_ in done])
+    cpu_share = sum(cpu for _, cpu, _, _ in done) / (workers * wall)
+    cache = (sum(hits for *_, hits, _ in done), sum(misses for *_, misses in done))
+    return frames / wall, cpu_share, _digest(Path(job.out)), cache
+
+
+def _profiled_frame(job: DatasetJob, index: int) -> dict[str, float]:
+    """Seconds frame ``index`` spent in each of :data:`STAGES` under cProfile, in the
+    worker: the calls the frame's writer (``grainsim.dataset_frame._write_frame``) makes,
+    by name (:data:`_STAGE_OF_CALL`), with the scene the stereo capture builds moved from
+    capture to scene build; "other" is the rest of ``render_frame`` (drawing the world,
+    the IPM message of the heightmap, the frame's folder)."""
+    import cProfile
+    import pstats
+
+    from grainsim.dataset_job import render_frame
+
+    profile = cProfile.Profile()
+    profile.runcall(render_frame, job, index)
+    stats: dict[tuple[str, int, str], Any] = pstats.Stats(profile).stats  # type: ignore[attr-defined]
+
+    def keys(path: str, name: str) -> list[tuple[str, int, str]]:
+        found = [k for k in stats if k[0].endswith(path) and k[2] == name]
+        if not found:
+            raise RuntimeError(
+                f"profiled frame {index}: no call of {path}:{name} (the stages of a dataset "
+                f"frame moved; update benchmark.dataset._STAGE_OF_CALL)"
+            )
+        return found
+
+    (writer,) = keys("grainsim/dataset_frame.py", "_write_frame")
+    (frame,) = keys("grainsim/dataset_frame.py", "render_frame")
+    seconds = dict.fromkeys(STAGES, 0.0)
+    for (_, _, name), (*_, callers) in stats.items():
+        stage = _STAGE_OF_CALL.get(name)
+        if stage is not None and writer in callers:
+            seconds[stage] += callers[writer][3]
+    for build in keys("render/meshes.py", "build_scene"):
+        for capture in keys("sensors/capture.py", "capture"):
+            inner = stats[build][4].get(capture)
+            if inner is not None:
+                seconds["capture"] -= inner[3]
+                seconds["scene_build"] += inner[3]
+    seconds["other"] = stats[frame][3] - sum(seconds.values())
+    return seconds
+
+
+def scan_reuse(quick: bool, threads: int = THREADS_PER_WORKER) -> dict[str, float]:
+    """ms to cast one LiDAR revolution (the default scenario's LiDAR, every beam from its
+    pose, ``Raycaster.cast`` as ``Lidar.scan`` calls it) on a new ``build_scene`` per frame
+    culled to the LiDAR's views, as a dataset frame casts it: ``scan_rebuilt_ms`` with a new
+    raycaster per frame (every triangle built again) and ``scan_reused_ms`` with one
+    raycaster across the frames (the geometry that did not change is reused). Each figure
+    is the mean over the frames after the first of each frame's best of
+    :data:`SCAN_REPEATS` runs."""
+    import numpy as np
+
+    import scenes
+    from render.meshes import build_scene
+    from render.raycast import Raycaster
+    from sensors.lidar import Lidar
+
+    scenario = scenes.load_scenario("default")
+    mount = scenario.lidars[0]
+    if quick:
+        mount = dataclasses.replace(mount, preset=QUICK_LIDAR)
+    lidar = Lidar.from_mount_spec(mount)
+    beams = lidar.spec.directions().reshape(-1, 3)
+    frames = []
+    for k in range(3 if quick else SCAN_FRAMES):
+        world = scenario.world_at(SCAN_START_S + k * SCAN_SPACING_S)
+        T = lidar.pose(world)
+        rays = (np.broadcast_to(T[:3, 3], beams.shape), beams @ T[:3, :3].T)
+        frames.append((rays, build_scene(world, lidar.virtual_cameras(world))))
+
+    def cast(frame: Any, raycaster: Raycaster) -> float:
+        (origins, directions), scene = frame
+        start = time.perf_counter()
+        raycaster.cast(origins, directions, scene)
+        return time.perf_counter() - start
+
+    cast(frames[0], Raycaster(nthreads=threads))  # loads Open3D
+    best = {key: [math.inf] * len(frames) for key in ("scan_rebuilt_ms", "scan_reused_ms")}
+    for _ in range(1 if quick else SCAN_REPEATS):
+        rebuilt = [cast(frame, Raycaster(nthreads=threads)) for frame in frames]
+        shared = Raycaster(nthreads=threads)
+        reused = [cast(frame, shared) for frame in frames]
+        for key, times in (("scan_rebuilt_ms", rebuilt), ("scan_reused_ms", reused)):
+            best[key] = [min(b, t) for b, t in zip(best[key], times, strict=True)]
+    return {key: 1e3 * sum(times[1:]) / (len(times) - 1) for key, times in best.items()}
 
 
 _PEER_SCRIPT = """
@@ -182,6 +311,8 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     best = dict.fromkeys(names, 0.0)
     share = dict.fromkeys(names, 0.0)
     digests: set[str] = set()
+    hits = misses = 0
+    profiled: list[dict[str, float]] = []
     with tempfile.TemporaryDirectory(prefix="grainsim-bench-dataset-") as name:
         tmp = Path(name)
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -197,10 +328,13 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
                 for rep in range(repeats):
                     for key, (executor, workers) in executors.items():
                         out = tmp / f"{key}-{rep}"
-                        fps, cpu_share, digest = _timed(executor, out, frames, workers, quick)
+                        fps, cpu_share, digest, cache = _timed(
+                            executor, out, frames, workers, quick
+                        )
                         if fps > best[key]:
                             best[key], share[key] = fps, cpu_share
                         digests.add(digest)
+                        hits, misses = hits + cache[0], misses + cache[1]
                         if progress:
                             progress(
                                 f"run {rep + 1}/{repeats}, {key}: {fps:.3f} frames/s, "
@@ -214,6 +348,7 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
                             f"run {rep + 1}/{repeats}, 2 independent processes: {fps:.3f} "
                             f"frames/s, they got {cpu_share:.0%} of 2 cores"
                         )
+                profiled = _profiled(one, tmp / "profiled", quick)
         finally:
             ray.shutdown()
     for key, figure in names.items():
@@ -221,7 +356,27 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
         figures[f"cpu_share_{key}"] = share[key]
     figures.update(ratios(figures))
     figures["identical_bytes"] = len(digests) == 1
+    figures["mesh_cache_hits"] = hits
+    figures["mesh_cache_misses"] = misses
+    figures["mesh_cache_hit_rate"] = hits / (hits + misses) if hits + misses else 0.0
+    figures["profiled_frames"] = len(profiled)
+    for stage in STAGES:
+        figures[f"profiled_{stage}_ms"] = 1e3 * sum(p[stage] for p in profiled) / len(profiled)
+    if progress:
+        progress("timing LiDAR revolutions on a new scene per frame")
+    figures.update(scan_reuse(quick))
     return figures
+
+
+def _profiled(executor: Any, out: Path, quick: bool) -> list[dict[str, float]]:
+    """The cost split (:func:`_profiled_frame`) of :data:`PROFILED_FRAMES` frames made by
+    ``executor`` (warmed) into ``out``."""
+    from grainsim.dataset_job import prepare_output
+
+    frames = 1 if quick else PROFILED_FRAMES
+    job = _job(out, frames, QUICK_RESOLUTION if quick else RESOLUTION, quick)
+    prepare_output(job, resume=False, overwrite=False)
+    return [r for _, r in executor.map(functools.partial(_profiled_frame, job), range(frames))]
 
 
 def ratios(fps: dict[str, float]) -> dict[str, float]:
@@ -260,6 +415,22 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             "",
         ],
         ["same bytes in all three", "yes" if figures["identical_bytes"] else "NO", "yes"],
+        [
+            "mesh cache hit rate in the timed frames (hits / lookups)",
+            f"{figures['mesh_cache_hit_rate']:.3f} ({figures['mesh_cache_hits']} / "
+            f"{figures['mesh_cache_hits'] + figures['mesh_cache_misses']})",
+            "",
+        ],
+        [
+            "ms per frame under cProfile: " + " / ".join(s.replace("_", " ") for s in STAGES),
+            " / ".join(f"{figures[f'profiled_{s}_ms']:.0f}" for s in STAGES),
+            "",
+        ],
+        [
+            "ms to raycast a LiDAR revolution, new scene per frame: rebuilt / reused",
+            f"{figures['scan_rebuilt_ms']:.1f} / {figures['scan_reused_ms']:.1f}",
+            "",
+        ],
     ]
     table = reporter.table(["figure", "frames/s or ratio", "target"], rows)
     reporter.line(table)
@@ -273,7 +444,17 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"took the cores. Peer: two separate Python processes (no pool) each making every "
         f"other frame, timed in the same turns: the scaling a pool could reach on the "
         f"machine as it was. The 1-worker run "
-        f"uses one worker process of the same kind. 1-minute load average at the end: "
+        f"uses one worker process of the same kind. Mesh cache: lookups of the vehicles' and "
+        f"the auger's parts by the timed frames in all three configurations, after the "
+        f"warm-up. Cost split: {figures['profiled_frames']} more frame(s) of the 1-worker "
+        f"pool under cProfile (its overhead included); scene build counts both scenes of a "
+        f"frame (the LiDAR's and the stereo capture's), capture is without its scene, write "
+        f"is the PNG, .npz, PCD, .npy and text writers, other the rest (the world, the IPM "
+        f"message). LiDAR revolution: the default scenario's LiDAR on a new build_scene per "
+        f"frame, frames {SCAN_SPACING_S:g} s apart from {SCAN_START_S:g} s, "
+        f"{THREADS_PER_WORKER} thread, mean over the frames after the first of each frame's "
+        f"best of {SCAN_REPEATS} runs; rebuilt = a new raycaster per frame, reused = one raycaster "
+        f"for all frames. 1-minute load average at the end: "
         f"{os.getloadavg()[0]:.2f} (other work on the machine lowers the 2-worker figures)."
     )
     reporter.write_results(args, "dataset", note, table)

@@ -41,6 +41,16 @@ the combine drives on. The crop stands to the right of the strip the header cuts
 (y < y_c − header_width/2) and ahead of the header within the strip; the combine is taken
 to drive along +x.
 
+Vehicles come from a mesh cache kept per process (:func:`mesh_cache_stats`): a vehicle's
+parts in its own frame, built and shaded (or read from the user's mesh file), are made once
+per key and placed by the vehicle's pose in every :func:`build_scene`, so a frame that draws
+a preset seen before does not build it again. The key is the frame and the frozen vehicle
+spec, and for a user mesh also the file's absolute path, size and modification time; the
+auger's parts are kept by its exact pivot and boot in the combine frame, so a cached part
+has the bytes a build from nothing has. The cache holds :data:`MESH_CACHE_SIZE` entries and
+drops the least recently used. Its arrays are read-only; a scene's parts get arrays of their
+own (placed by pose, faces converted), which :func:`update_scene` and callers may write into.
+
 Culling (with ``cameras``): a part is built only if its axis-aligned world bounding box,
 enlarged by :data:`VIEW_MARGIN_M` (tiles: by one tile, for the window's shift), is not
 wholly outside the view frustum of at least one camera. The frustum is the intersection of
@@ -55,8 +65,10 @@ than the margin. ``cameras=None`` culls nothing; an empty sequence culls everyth
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -161,6 +173,114 @@ def _box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
     )
 
 
+# -- the mesh cache -------------------------------------------------------------------------
+
+#: Entries the mesh cache of a process keeps, least recently used dropped first (chosen:
+#: one entry is a vehicle's local parts, built-in or the user's, or an auger's; 16 holds
+#: every cart, combine and tractor preset with the augers of the combines several times
+#: over, at well under 1 MB apiece).
+MESH_CACHE_SIZE = 16
+
+
+@dataclass(frozen=True)
+class MeshCacheStats:
+    """What the mesh cache of this process did since it was started or cleared: lookups
+    that found their parts (``hits``) and that built them (``misses``), and the entries it
+    holds now (``size``, at most ``capacity``)."""
+
+    hits: int
+    misses: int
+    size: int
+    capacity: int
+
+    @property
+    def hit_rate(self) -> float:
+        """hits / (hits + misses); 0 before any lookup."""
+        lookups = self.hits + self.misses
+        return self.hits / lookups if lookups else 0.0
+
+
+class _MeshCache:
+    """Local parts by key, least recently used dropped first. The stored arrays are
+    read-only: a part is built once and placed by pose (into new arrays) in every scene."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._entries: OrderedDict[Hashable, tuple[LocalPart, ...]] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key: Hashable, build: Callable[[], list[LocalPart]]) -> tuple[LocalPart, ...]:
+        """The parts stored under ``key``, made by ``build`` when missing."""
+        with self._lock:
+            parts = self._entries.get(key)
+            if parts is not None:
+                self._entries.move_to_end(key)
+                self.hits += 1
+                return parts
+        parts = tuple(_frozen(part) for part in build())
+        with self._lock:
+            self.misses += 1
+            self._entries[key] = parts
+            self._entries.move_to_end(key)
+            while len(self._entries) > self.capacity:
+                self._entries.popitem(last=False)
+        return parts
+
+    def stats(self) -> MeshCacheStats:
+        with self._lock:
+            return MeshCacheStats(self.hits, self.misses, len(self._entries), self.capacity)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._entries.clear()
+            self.hits = self.misses = 0
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    copy = np.array(a)
+    copy.setflags(write=False)
+    return copy
+
+
+def _frozen(part: LocalPart) -> LocalPart:
+    """``part`` with read-only copies of its arrays."""
+    return replace(
+        part,
+        vertices=_read_only(part.vertices),
+        faces=_read_only(part.faces),
+        normals=_read_only(part.normals),
+    )
+
+
+_MESH_CACHE = _MeshCache(MESH_CACHE_SIZE)
+
+
+def mesh_cache_stats() -> MeshCacheStats:
+    """Hits, misses and size of this process's mesh cache (:func:`build_scene` looks up
+    each vehicle and the auger there)."""
+    return _MESH_CACHE.stats()
+
+
+def clear_mesh_cache() -> None:
+    """Empty this process's mesh cache and reset its counts."""
+    _MESH_CACHE.clear()
+
+
+def _vehicle_key(frame: str, spec: Hashable, mesh: MeshFileSpec, base_dir: Path | None) -> Any:
+    """The cache key of a vehicle's parts: the frame and the spec, and for a user mesh the
+    file's absolute path, size and modification time (a file rewritten in place is read
+    again); None when the file cannot be found (not cached: building it raises)."""
+    if not mesh.path:
+        return (frame, spec)
+    path = vehicles.mesh_file_path(mesh, base_dir)
+    if not path.is_file():
+        return None
+    st = path.stat()
+    return (frame, spec, str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
 # -- updaters: world -> (vertices, normals) of one part ---------------------------------------
 
 #: The auger is rebuilt when its pivot or boot moves this far in the combine frame, m
@@ -193,6 +313,9 @@ class _Auger:
     def __init__(self) -> None:
         self._key: tuple[float, ...] | None = None
         self._local: Arrays | None = None
+        #: Faces of the last build (the same for every build: :func:`vehicles.shade`
+        #: splits by topology and crease angles only).
+        self.faces: np.ndarray | None = None
 
     def __call__(self, world: WorldState) -> Arrays:
         T = np.asarray(world.T_world_combine, dtype=np.float64)
@@ -201,13 +324,18 @@ class _Auger:
         boot = np.asarray(world.boot_world_m, dtype=np.float64)
         if not np.array_equal(T[:3, 2], [0.0, 0.0, 1.0]):
             part = vehicles.auger_part(pivot, boot, radius)
+            self.faces = part.faces
             return part.vertices, part.normals
         R, t = T[:3, :3], T[:3, 3]
         pivot_local, boot_local = (pivot - t) @ R, (boot - t) @ R
         key = (*np.round(np.concatenate([pivot_local, boot_local]) / AUGER_REBUILD_M), radius)
         if key != self._key or self._local is None:
-            part = vehicles.auger_part(pivot_local, boot_local, radius)
-            self._key, self._local = key, (part.vertices, part.normals)
+            # Cached by the exact local points: the same bytes as building it here.
+            cache_key = ("auger", pivot_local.tobytes(), boot_local.tobytes(), radius)
+            (part,) = _MESH_CACHE.get(
+                cache_key, lambda: [vehicles.auger_part(pivot_local, boot_local, radius)]
+            )
+            self._key, self._local, self.faces = key, (part.vertices, part.normals), part.faces
         vertices, normals = self._local
         return transform_points(T, vertices), _rotate(T, normals)
 
@@ -409,33 +537,39 @@ def _specs(world: WorldState) -> tuple[object, ...]:
 
 
 def _vehicle_parts(world: WorldState, base_dir: Path | None) -> list[tuple[str, LocalPart]]:
-    """(frame, part) of every vehicle part in its own frame, built-in or the user's."""
-    cart, combine, tractor = world.cart, world.combine, world.tractor
-    vehicle_specs: list[tuple[str, MeshFileSpec, Label, str, Callable[[], list[LocalPart]]]] = [
-        ("cart", cart.mesh, Label.CART, "cart_paint", lambda: vehicles.cart_parts(cart)),
-        (
-            "combine",
-            combine.mesh,
-            Label.COMBINE,
-            "combine_paint",
-            lambda: vehicles.combine_parts(combine),
-        ),
-        (
-            "tractor",
-            tractor.mesh,
-            Label.TRACTOR,
-            "tractor_paint",
-            lambda: vehicles.tractor_parts(tractor),
-        ),
+    """(frame, part) of every vehicle part in its own frame, built-in or the user's, from
+    the mesh cache (read-only arrays)."""
+    vehicle_specs: list[tuple[str, Any, Label, str, Callable[[Any], list[LocalPart]]]] = [
+        ("cart", world.cart, Label.CART, "cart_paint", vehicles.cart_parts),
+        ("combine", world.combine, Label.COMBINE, "combine_paint", vehicles.combine_parts),
+        ("tractor", world.tractor, Label.TRACTOR, "tractor_paint", vehicles.tractor_parts),
     ]
     out: list[tuple[str, LocalPart]] = []
-    for frame, mesh, label, material, built_in in vehicle_specs:
-        if mesh.path:
-            parts = [vehicles.user_mesh_part(frame, mesh, base_dir, label, material)]
-        else:
-            parts = built_in()
+    for frame, spec, label, material, built_in in vehicle_specs:
+        parts = _local_parts(frame, spec, label, material, built_in, base_dir)
         out += [(frame, part) for part in parts]
     return out
+
+
+def _local_parts(
+    frame: str,
+    spec: Any,
+    label: Label,
+    material: str,
+    built_in: Callable[[Any], list[LocalPart]],
+    base_dir: Path | None,
+) -> Sequence[LocalPart]:
+    """The parts of one vehicle (``spec``, in ``frame``), the user's mesh when its spec
+    names one, looked up in (or added to) the mesh cache."""
+    mesh: MeshFileSpec = spec.mesh
+
+    def build() -> list[LocalPart]:
+        if mesh.path:
+            return [vehicles.user_mesh_part(frame, mesh, base_dir, label, material)]
+        return built_in(spec)
+
+    key = _vehicle_key(frame, spec, mesh, base_dir)
+    return build() if key is None else _MESH_CACHE.get(key, build)
 
 
 def build_scene(
@@ -457,8 +591,16 @@ def build_scene(
     def wanted(box: np.ndarray) -> bool:
         return views is None or any(v.sees(box) for v in views)
 
-    def add(name: str, label: Label, material: str, faces: np.ndarray, updater: Any) -> None:
-        vertices, normals = updater(world)
+    def add(
+        name: str,
+        label: Label,
+        material: str,
+        faces: np.ndarray,
+        updater: Any,
+        arrays: Arrays | None = None,
+    ) -> None:
+        """Append a part; ``arrays``: ``updater(world)`` when the caller has it already."""
+        vertices, normals = updater(world) if arrays is None else arrays
         scene.parts.append(MeshPart(name, label, material, vertices, faces, normals))
         scene.updaters[name] = updater
 
@@ -482,9 +624,9 @@ def build_scene(
     last_of = {frame: part for frame, part in vehicle_parts}
     for frame, part in vehicle_parts:
         rigid = _Rigid(frame, part.vertices, part.normals)
-        vertices, _ = rigid(world)
-        if wanted(_box_of(vertices, VIEW_MARGIN_M)):
-            add(part.name, part.label, part.material, part.faces, rigid)
+        arrays = rigid(world)
+        if wanted(_box_of(arrays[0], VIEW_MARGIN_M)):
+            add(part.name, part.label, part.material, part.faces, rigid, arrays)
         if part is last_of.get(frame):
             extra = {"cart": _add_grain, "combine": _add_auger}.get(frame)
             if extra is not None:
@@ -506,11 +648,17 @@ def _add_grain(world: WorldState, wanted: Any, add: Any) -> None:
 
 
 def _add_auger(world: WorldState, wanted: Any, add: Any) -> None:
-    auger = vehicles.auger_part(
+    # The box of the world-frame auger: the corners its faces use (shading only splits
+    # vertices, it never moves them).
+    meshes = vehicles.auger_meshes(
         world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
     )
-    if wanted(_box_of(auger.vertices, VIEW_MARGIN_M)):
-        add("auger", auger.label, auger.material, auger.faces, _Auger())
+    corners = np.concatenate([m.vertices[np.unique(m.faces)] for m in meshes])
+    if wanted(_box_of(corners, VIEW_MARGIN_M)):
+        auger = _Auger()
+        arrays = auger(world)
+        assert auger.faces is not None  # set by every call
+        add("auger", Label.AUGER, "auger_paint", auger.faces, auger, arrays)
 
 
 def _stream_box(world: WorldState) -> np.ndarray:

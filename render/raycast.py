@@ -7,23 +7,52 @@ The raycaster answers the same depth/label question as the rasterizer
 truth the rasterizer is held to (``tests/render/test_raster_vs_raycast.py``,
 ``tests/render/test_depth_renderers.py``).
 
-Open3D's ``RaycastingScene`` (Embree underneath) cannot update a mesh in place: a changed
-mesh means building a new scene, a BVH over every triangle. The raycaster builds one
-Open3D scene per :class:`SceneGeometry` on first use and rebuilds it only when a part's
-``version`` changes or parts are added or removed (:attr:`Raycaster.builds` counts the
-builds). Measured on the default scenario (about 100 parts, 29k triangles, 2 cores): a
-rebuild, including Embree's BVH commit, takes ~12 ms against ~170 ms to cast a
-1280 × 720 frame, so rebuilding per frame is cheap. Keeping the parts that change (grain,
-stream) in a second Open3D scene and rebuilding only that was tried and did not pay off:
-casting two scenes cost ~25-35 ms more per frame than the ~12 ms it saved, and as the
-vehicles drive, nearly every part changes every frame anyway.
+Open3D's ``RaycastingScene`` (Embree underneath) cannot update, move or remove a mesh: a
+changed mesh means building a new scene, a BVH over its triangles. The raycaster casts a
+:class:`SceneGeometry` against one or two *layers* (Open3D scenes) and keeps the recent
+layers (:data:`KEPT_LAYERS`) by content: each part's geometry is named by a digest of its
+vertex and face arrays, so a new SceneGeometry (a dataset frame builds one per frame) finds
+what was built for the geometry it shares with the scenes before it. When a scene is cast
+that is not as it was at its last cast (a part's ``version`` changed, parts came or went,
+or it is new):
+
+1. a kept layer in the same local frame (below) whose geometry is all in the scene is cast
+   again; one that does not cover the whole scene only when it holds at least
+   :data:`SPLIT_TRIANGLES_PER_RAY` triangles per ray cast;
+2. otherwise the parts whose geometry was in the last scene assembled in this local frame
+   (the ground and crop tiles while the combine stays within a tile) get a layer of their
+   own when they hold :data:`KEEP_MIN_TRIANGLES` and that many triangles per ray;
+3. the rest is built into one layer.
+
+A ray keeps its nearest hit over the layers (an exact tie goes to the earlier layer).
+Every layer holds the parts' float32 vertices in the scene's local frame, as one scene of
+all parts would, so a ray meets the same triangles at the same ``t``: the hits are the
+bytes a new Raycaster gives (``tests/render/test_mesh_cache.py``). :attr:`Raycaster.builds`
+counts the Open3D scenes built.
+
+Measured for one OS0-64 revolution (65,536 beams) on the default scenario as a dataset
+casts it, a new ``build_scene`` per frame culled to the LiDAR's views (117 parts, 31k
+triangles), frames 1 s apart from 60 s, 1 thread, on a shared 2-core machine
+(``python -m benchmark dataset``, figures ``scan_rebuilt_ms`` and ``scan_reused_ms``, from
+``benchmark.dataset.scan_reuse``): building every triangle again each frame (a new
+Raycaster per frame) ~44 ms, keeping the ground and crop
+(12k triangles) ~42 ms, with a spread of ±5 ms between runs. A frame's cast is ~22 ms of
+that, its build ~22 ms; the kept layer saves ~8 ms of build and its second cast costs
+~3 ms, and the rest of the scene moves every frame. The first cast in a process also
+imports Open3D (~3 s), which is not a rebuild. Measured while choosing, and not taken: one
+Open3D scene per vehicle frame with the rays moved into it (five casts, ~100 ms, and not
+the same bytes: the vertices round differently in another frame), and all parts
+concatenated into one Open3D mesh (within 5% of a rebuild). For the 12k kept triangles the
+second cast paid at 65,536 rays (~51 against ~59 ms) and lost at 230,400 (~141 against
+~121 ms) and 921,600 (~577 against ~464 ms), hence :data:`SPLIT_TRIANGLES_PER_RAY` (with these
+12k triangles, an image of 640 × 360 pixels casts against one layer).
 
 Precision: Open3D works in float32. World coordinates of the order of 100 m (the combine
 drives along +x, ~180 m out after 100 s of the default scenario) have a float32 spacing
 of 7.6e-6 m (1.5e-5 m from 128 m, 6e-5 m from 512 m), which would also limit ray origins
 and hit distances. The raycaster therefore casts in a local frame whose origin is the
-centre of the scene's bounding box rounded to whole metres, chosen again at every
-rebuild: float32 vertices shifted by a whole number of metres stay (nearly always
+centre of the scene's bounding box rounded to whole metres, chosen again for every
+scene: float32 vertices shifted by a whole number of metres stay (nearly always
 exactly) the same points, and ray origins and hit distances within the scene keep
 float32's ~6e-8 relative precision of *local* distances (~1e-6 m at 20 m). What remains
 is the float32 quantisation of the mesh vertices themselves in the world frame (half a
@@ -32,6 +61,7 @@ spacing: ~4e-6 m at 100 m, ~8e-6 m at 200 m), which the rasterizer sees as well.
 
 from __future__ import annotations
 
+import hashlib
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,6 +80,19 @@ SUPPORTED_OUTPUTS: tuple[str, ...] = ("depth", "labels")
 
 #: Open3D's geometry/primitive id for "no hit" (``RaycastingScene.INVALID_ID``).
 _INVALID_ID = np.uint32(0xFFFFFFFF)
+
+#: Layers (Open3D scenes) a raycaster keeps for reuse, and local frames whose last parts it
+#: remembers (chosen: a static and a moving layer for each of two views).
+KEPT_LAYERS = 4
+#: Only layers of at least this many triangles are kept, and geometry is split off into a
+#: layer of its own only when it holds this many (chosen: below it a build costs less than
+#: hashing and casting a second scene; the tests' small scenes stay one layer).
+KEEP_MIN_TRIANGLES = 4096
+#: A layer that does not cover the whole scene is cast as well only when it holds at least
+#: this many triangles per ray cast, else its geometry is built again into one scene
+#: (measured, module docstring: a kept layer saves building its triangles and costs one
+#: more cast of every ray; 0.19 triangles per ray paid, 0.05 did not).
+SPLIT_TRIANGLES_PER_RAY = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,18 +139,30 @@ def _open3d() -> ModuleType:
 
 
 @dataclass(eq=False)
+class _Layer:
+    """One Open3D scene over the geometry of some parts, in a local frame."""
+
+    #: (3,) float64 world position of the local frame's origin, whole metres.
+    origin_world_m: np.ndarray
+    #: Content digest (:func:`_digest`) of each geometry, in the order of their Open3D ids
+    #: (0, 1, ...).
+    digests: tuple[bytes, ...]
+    triangles: int
+    #: open3d.t.geometry.RaycastingScene.
+    o3d_scene: Any
+
+
+@dataclass(eq=False)
 class _Built:
-    """The Open3D scene built for one SceneGeometry, in a local frame."""
+    """What is cast for one SceneGeometry: its layers, in a local frame."""
 
     #: (3,) float64 world position of the local frame's origin, whole metres.
     origin_world_m: np.ndarray
     #: The parts and their versions when built (references keep their ids unique).
     parts: list[MeshPart]
     versions: list[int]
-    #: open3d.t.geometry.RaycastingScene, or None when there are no triangles.
-    o3d_scene: Any
-    #: (k,) int32 Open3D geometry id → index into ``parts`` (ids are 0, 1, ... in order).
-    gid_to_part: np.ndarray
+    #: Each layer with its (k,) int32 table from Open3D geometry id to index into ``parts``.
+    layers: list[tuple[_Layer, np.ndarray]]
 
     def current(self, scene: SceneGeometry) -> bool:
         """True when ``scene`` still holds exactly these parts at these versions."""
@@ -116,6 +171,17 @@ class _Built:
             p is q and p.version == v
             for p, q, v in zip(parts, self.parts, self.versions, strict=True)
         )
+
+
+def _digest(part: MeshPart) -> bytes:
+    """16-byte digest of a part's geometry: its vertex and face arrays (their dtypes,
+    shapes and bytes). With the local frame's origin it fixes the Open3D geometry."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (part.vertices, part.faces):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.data)
+    return h.digest()
 
 
 def _scene_origin(parts: Sequence[MeshPart]) -> np.ndarray:
@@ -185,6 +251,11 @@ class Raycaster:
         self.nthreads = int(nthreads)
         self.builds = 0
         self._built: weakref.WeakKeyDictionary[SceneGeometry, _Built] = weakref.WeakKeyDictionary()
+        #: Layers kept for reuse, least recently used first.
+        self._kept: list[_Layer] = []
+        #: Digests of the parts last assembled in each local frame (origin bytes), oldest
+        #: first.
+        self._seen: dict[bytes, frozenset[bytes]] = {}
 
     # ------------------------------------------------------------------ public API
 
@@ -234,7 +305,7 @@ class Raycaster:
 
             scene = build_scene(world, [camera])
         width, height = int(camera.width), int(camera.height)
-        built = self._current(scene)
+        built = self._current(scene, width * height)
         rays = _pixel_rays_local(camera, built.origin_world_m)
         t, part_index, _ = self._cast_local(built, rays, want_normals=False)
         out: dict[str, np.ndarray] = {}
@@ -265,7 +336,7 @@ class Raycaster:
             not finite, a direction is zero, or the two differ in length.
         """
         o, d = _check_rays(origins, directions)
-        built = self._current(scene)
+        built = self._current(scene, len(o))
         rays = np.empty((len(o), 6), dtype=np.float32)
         rays[:, :3] = o - built.origin_world_m
         rays[:, 3:] = d
@@ -281,51 +352,101 @@ class Raycaster:
         self, built: _Built, rays: np.ndarray, want_normals: bool
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Cast ``rays`` (n, 6) float32 (origin in the local frame of ``built``, world
-        direction).
+        direction) against every layer of ``built``; each ray keeps its nearest hit (an
+        exact tie goes to the earlier layer).
 
         Returns t (n,) float32 (inf = none), part_index (n,) int32 (-1 = none) and, if
         asked, normal (n, 3) float32 (zeros = none).
         """
         n = len(rays)
-        if built.o3d_scene is None:
-            normal = np.zeros((n, 3), dtype=np.float32) if want_normals else None
-            return np.full(n, np.inf, dtype=np.float32), np.full(n, -1, dtype=np.int32), normal
-        o3d = _open3d()
-        result = built.o3d_scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
-        t = result["t_hit"].numpy()
-        gid = result["geometry_ids"].numpy()
-        hit = gid != _INVALID_ID
-        # Map ids through a table with a trailing -1 for "none" (INVALID_ID → last entry).
-        table = np.append(built.gid_to_part, np.int32(-1))
-        part_index = table[np.where(hit, gid, len(built.gid_to_part)).astype(np.intp)]
-        t = np.where(hit, t, np.float32(np.inf)).astype(np.float32, copy=False)
+        t_best = np.full(n, np.inf, dtype=np.float32)
+        part_index = np.full(n, -1, dtype=np.int32)
+        raw_normal = np.zeros((n, 3), dtype=np.float32) if want_normals else None
+        if built.layers:
+            o3d = _open3d()
+            tensor = o3d.core.Tensor.from_numpy(rays)
+        for layer, table in built.layers:
+            result = layer.o3d_scene.cast_rays(tensor, nthreads=self.nthreads)
+            t = result["t_hit"].numpy()
+            gid = result["geometry_ids"].numpy()
+            closer = (gid != _INVALID_ID) & (t < t_best)
+            t_best[closer] = t[closer]
+            part_index[closer] = table[gid[closer].astype(np.intp)]
+            if raw_normal is not None:
+                raw_normal[closer] = result["primitive_normals"].numpy()[closer]
         normal = None
-        if want_normals:
-            nrm = result["primitive_normals"].numpy().astype(np.float64)
+        if raw_normal is not None:
+            hit = part_index >= 0
+            nrm = raw_normal.astype(np.float64)
             length = np.linalg.norm(nrm, axis=1, keepdims=True)
             normal = np.where(hit[:, None], nrm / np.where(length > 0, length, 1.0), 0.0)
             normal = normal.astype(np.float32)
-        return t, part_index, normal
+        return t_best, part_index, normal
 
-    def _current(self, scene: SceneGeometry) -> _Built:
-        """The Open3D scene for ``scene``, rebuilt if any part changed, came or went."""
+    def _current(self, scene: SceneGeometry, rays: int) -> _Built:
+        """The layers for ``scene``, assembled again if any part changed, came or went;
+        ``rays``: how many rays the caller casts (it decides whether splitting pays)."""
         built = self._built.get(scene)
         if built is None or not built.current(scene):
-            built = self._build(list(scene.parts))
+            built = self._assemble(list(scene.parts), rays)
             self._built[scene] = built
         return built
 
-    def _build(self, parts: list[MeshPart]) -> _Built:
-        """A new Open3D scene over ``parts`` (skipping empty meshes), in a local frame."""
+    def _assemble(self, parts: list[MeshPart], rays: int) -> _Built:
+        """Layers over ``parts`` (skipping empty meshes) in their local frame, reusing kept
+        layers and splitting off unchanged geometry as the module docstring says."""
         versions = [p.version for p in parts]
         origin = _scene_origin(parts)
         members = [i for i, p in enumerate(parts) if len(p.faces) and len(p.vertices)]
-        if not members:
-            return _Built(origin, parts, versions, None, np.zeros(0, dtype=np.int32))
+        digests = {i: _digest(parts[i]) for i in members}
+        free: dict[bytes, list[int]] = {}
+        for i in members:
+            free.setdefault(digests[i], []).append(i)
+        left = len(members)
+        layers: list[tuple[_Layer, np.ndarray]] = []
+        kept = [layer for layer in self._kept if np.array_equal(layer.origin_world_m, origin)]
+        for layer in sorted(kept, key=lambda layer: -layer.triangles):
+            if not _covers(free, layer.digests):
+                continue
+            if len(layer.digests) < left and layer.triangles < SPLIT_TRIANGLES_PER_RAY * rays:
+                continue  # a second cast would cost more than building it again
+            table = np.array([free[d].pop(0) for d in layer.digests], dtype=np.int32)
+            layers.append((layer, table))
+            left -= len(layer.digests)
+            self._kept.remove(layer)
+            self._kept.append(layer)
+        rest = sorted(i for indices in free.values() for i in indices)
+        if rest and not layers:
+            seen = self._seen.get(origin.tobytes(), frozenset())
+            unchanged = [i for i in rest if digests[i] in seen]
+            triangles = sum(len(parts[i].faces) for i in unchanged)
+            if (
+                len(unchanged) < len(rest)
+                and triangles >= KEEP_MIN_TRIANGLES
+                and triangles >= SPLIT_TRIANGLES_PER_RAY * rays
+            ):
+                layers.append(self._layer(parts, unchanged, origin, digests))
+                rest = [i for i in rest if digests[i] not in seen]
+        if rest:
+            layers.append(self._layer(parts, rest, origin, digests))
+        self._seen.pop(origin.tobytes(), None)
+        self._seen[origin.tobytes()] = frozenset(digests.values())
+        while len(self._seen) > KEPT_LAYERS:
+            self._seen.pop(next(iter(self._seen)))
+        return _Built(origin, parts, versions, layers)
+
+    def _layer(
+        self,
+        parts: list[MeshPart],
+        indices: list[int],
+        origin: np.ndarray,
+        digests: dict[int, bytes],
+    ) -> tuple[_Layer, np.ndarray]:
+        """A new Open3D scene over ``parts[indices]`` in the local frame at ``origin``, and
+        its id → part table; kept for reuse when it holds :data:`KEEP_MIN_TRIANGLES`."""
         o3d = _open3d()
         o3d_scene = o3d.t.geometry.RaycastingScene(nthreads=self.nthreads)
-        gid_to_part = np.empty(len(members), dtype=np.int32)
-        for k, i in enumerate(members):
+        for k, i in enumerate(indices):
             p = parts[i]
             v = (p.vertices.astype(np.float64) - origin).astype(np.float32)
             gid = o3d_scene.add_triangles(
@@ -333,9 +454,23 @@ class Raycaster:
             )
             if gid != k:  # pragma: no cover - Open3D numbers geometries 0, 1, ...
                 raise RuntimeError(f"Open3D gave geometry id {gid} to the mesh added as #{k}")
-            gid_to_part[k] = i
         self.builds += 1
-        return _Built(origin, parts, versions, o3d_scene, gid_to_part)
+        triangles = sum(len(parts[i].faces) for i in indices)
+        layer = _Layer(origin, tuple(digests[i] for i in indices), triangles, o3d_scene)
+        if triangles >= KEEP_MIN_TRIANGLES:
+            self._kept.append(layer)
+            while len(self._kept) > KEPT_LAYERS:
+                self._kept.pop(0)
+        return layer, np.array(indices, dtype=np.int32)
+
+
+def _covers(free: dict[bytes, list[int]], digests: tuple[bytes, ...]) -> bool:
+    """Whether the parts not yet placed (``free``: digest → part indices) hold every
+    geometry of ``digests`` (as often as it occurs there)."""
+    need: dict[bytes, int] = {}
+    for d in digests:
+        need[d] = need.get(d, 0) + 1
+    return all(len(free.get(d, ())) >= count for d, count in need.items())
 
 
 def _pixel_rays_local(camera: CameraLike, origin_world_m: np.ndarray) -> np.ndarray:

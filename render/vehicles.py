@@ -387,11 +387,24 @@ def auger_part(
     axis runs from the pivot to the boot point (3,) m, and the boot, a vertical spout
     around the boot point from :data:`SPOUT_BELOW_BOOT_M` below to
     :data:`SPOUT_ABOVE_BOOT_M` above it."""
-    pivot = np.asarray(pivot_world_m, dtype=np.float64)
-    boot = np.asarray(boot_world_m, dtype=np.float64)
+    return _part(
+        "auger",
+        Label.AUGER,
+        "auger_paint",
+        auger_meshes(pivot_world_m, boot_world_m, tube_radius_m),
+    )
+
+
+def auger_meshes(
+    pivot_m: np.ndarray, boot_m: np.ndarray, tube_radius_m: float
+) -> list[trimesh.Trimesh]:
+    """The two closed meshes :func:`auger_part` shades, unshaded: the tube from ``pivot_m``
+    to ``boot_m`` and the spout around ``boot_m`` (3,) m, in the frame the points are in."""
+    pivot = np.asarray(pivot_m, dtype=np.float64)
+    boot = np.asarray(boot_m, dtype=np.float64)
     up = np.array([0.0, 0.0, 1.0])
     spout = rod(boot - SPOUT_BELOW_BOOT_M * up, boot + SPOUT_ABOVE_BOOT_M * up, SPOUT_RADIUS_M)
-    return _part("auger", Label.AUGER, "auger_paint", [rod(pivot, boot, tube_radius_m), spout])
+    return [rod(pivot, boot, tube_radius_m), spout]
 
 
 # -- the tractor ----------------------------------------------------------------------------
@@ -429,6 +442,15 @@ def tractor_parts(tractor: TractorSpec) -> list[LocalPart]:
 # -- user meshes ----------------------------------------------------------------------------
 
 
+def mesh_file_path(spec: MeshFileSpec, base_dir: Path | None) -> Path:
+    """Where the mesh file of ``spec`` is: ``spec.path``, resolved against ``base_dir``
+    when relative (left relative to the current directory when ``base_dir`` is None)."""
+    path = Path(spec.path)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    return path
+
+
 def user_mesh_part(
     vehicle: str,
     spec: MeshFileSpec,
@@ -447,9 +469,7 @@ def user_mesh_part(
     Raises ValueError naming the vehicle and the path when the file is missing, unreadable
     or has no triangles.
     """
-    path = Path(spec.path)
-    if not path.is_absolute() and base_dir is not None:
-        path = Path(base_dir) / path
+    path = mesh_file_path(spec, base_dir)
     where = f"{vehicle}.mesh.path = {spec.path!r} (resolved to {str(path)!r})"
     if not path.is_file():
         raise ValueError(f"{where}: no such mesh file for the {vehicle}")

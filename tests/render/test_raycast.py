@@ -538,3 +538,80 @@ def test_render_returns_what_was_asked_and_matches_cast_on_the_pixel_rays() -> N
     np.testing.assert_array_equal(out["depth"], expected_depth)
     np.testing.assert_array_equal(out["labels"], hits.label.reshape(32, 48))
     assert 0.1 < np.mean(out["labels"] == Label.GRAIN) < 0.9
+
+
+# -- reuse of unchanged geometry across scenes -----------------------------------------------
+
+
+def _field_and_box(box_x_m: float) -> SceneGeometry:
+    """A new scene: an inward sphere of 5120 triangles (enough to be kept, KEEP_MIN_TRIANGLES)
+    around a small box at ``box_x_m``; the sphere fixes the local frame's origin."""
+    field = trimesh.creation.icosphere(subdivisions=4, radius=20.0)
+    field.invert()
+    field.apply_translation([100.0, 0.0, 0.0])
+    box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    box.apply_translation([100.0 + box_x_m, 0.0, 0.0])
+    return SceneGeometry([_part("field", field, Label.GROUND), _part("box", box, Label.CART)])
+
+
+def _assert_casts_like_a_fresh_raycaster(
+    rc: Raycaster, o: np.ndarray, d: np.ndarray, scene: SceneGeometry
+) -> None:
+    got, want = rc.cast(o, d, scene), Raycaster().cast(o, d, scene)
+    for name in ("t", "label", "part_index", "normal"):
+        assert getattr(got, name).tobytes() == getattr(want, name).tobytes(), name
+
+
+def test_geometry_unchanged_between_scenes_is_built_once() -> None:
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(2000, 3))
+    o = np.tile([98.0, 0.3, 0.2], (2000, 1))
+    rc = Raycaster()
+    _assert_casts_like_a_fresh_raycaster(rc, o, d, _field_and_box(0.0))
+    assert rc.builds == 1
+    # The field did not change: it gets a layer of its own, then only the box is built.
+    for k, x in enumerate((1.0, 2.0, 3.0)):
+        scene = _field_and_box(x)
+        _assert_casts_like_a_fresh_raycaster(rc, o, d, scene)
+        assert rc.builds == 3 + k
+        assert [layer.triangles for layer, _ in rc._built[scene].layers] == [5120, 12]
+        assert rc.cast(o, d, scene).hit.all()
+    # Part indices follow each scene's order, whichever layer a part is in.
+    swapped = _field_and_box(3.0)
+    swapped.parts.reverse()
+    _assert_casts_like_a_fresh_raycaster(rc, o, d, swapped)
+    # A scene holding only kept geometry builds nothing.
+    builds = rc.builds
+    field_only = _field_and_box(0.0)
+    field_only.parts.pop()
+    _assert_casts_like_a_fresh_raycaster(rc, o, d, field_only)
+    assert rc.builds == builds
+
+
+def test_many_rays_are_cast_against_one_scene() -> None:
+    # 5120 kept triangles against 120,000 rays: a second cast would cost more than
+    # building them again (SPLIT_TRIANGLES_PER_RAY).
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(120_000, 3))
+    o = np.tile([98.0, 0.3, 0.2], (len(d), 1))
+    rc = Raycaster()
+    rc.cast(o[:10], d[:10], _field_and_box(0.0))
+    rc.cast(o[:10], d[:10], _field_and_box(1.0))
+    scene = _field_and_box(2.0)
+    _assert_casts_like_a_fresh_raycaster(rc, o, d, scene)
+    assert len(rc._built[scene].layers) == 1
+
+
+def test_a_moved_local_frame_builds_everything_again() -> None:
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=(500, 3))
+    o = np.tile([98.0, 0.3, 0.2], (500, 1))
+    rc = Raycaster()
+    rc.cast(o, d, _field_and_box(0.0))
+    rc.cast(o, d, _field_and_box(1.0))
+    builds = rc.builds
+    # The box far out moves the scene's centre, so the field's float32 vertices change.
+    far = _field_and_box(40.0)
+    _assert_casts_like_a_fresh_raycaster(rc, o, d, far)
+    assert rc.builds == builds + 1
+    assert len(rc._built[far].layers) == 1
