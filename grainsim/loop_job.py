@@ -26,12 +26,19 @@ def prepare(
     perception: str | None,
     duration_s: float | None = None,
     resolution: tuple[int, int] | None = None,
+    *,
+    allow_plugin: bool = False,
 ) -> tuple[Scenario, str, Perception]:
     """Check the arguments against the scenario before anything runs; returns the
     scenario with the overrides applied, the perception source and the perception made
     from it for that scenario (:func:`ipm_eval.perception.sources.make_perception`, whose
     one-line :class:`~ipm_eval.perception.sources.PerceptionError` becomes the usage
-    error). ``resolution`` applies to the perception camera."""
+    error). ``resolution`` applies to the perception camera.
+
+    A plug-in is code: it runs when ``perception`` names it (the user's command line) or
+    when ``allow_plugin`` lets the scenario's ``perception.source`` name it; a scenario
+    file alone never makes grainsim import and call a module (a ``UsageError`` says how
+    to allow it)."""
     from ipm_eval.perception.sources import PerceptionError, make_perception
     from scenes.operation import PerceptionSpec
 
@@ -40,6 +47,12 @@ def prepare(
         PerceptionSpec(source=source)
     except ValueError as exc:
         raise UsageError(f"--perception {source!r}: {exc}") from None
+    if perception is None and source.startswith("plugin:") and not allow_plugin:
+        raise UsageError(
+            f"{scenario.source or scenario.name}: perception.source = {source!r} names code "
+            f"to run; a plug-in runs only when given on the command line (--perception "
+            f"{source}) or allowed with --allow-plugin"
+        )
     if duration_s is not None:
         if not (math.isfinite(duration_s) and 0.0 < duration_s <= 1e6):
             raise UsageError(f"--duration {duration_s!r}: must be in (0, 1e6] s")
@@ -111,7 +124,11 @@ def _cmd(args: argparse.Namespace) -> int:
     out = output_dir(args.out)
     rrd = rerun_file(args.rerun)
     scenario, source, perception = prepare(
-        load_scenario(args.scenario), args.perception, args.duration, resolution(args.resolution)
+        load_scenario(args.scenario),
+        args.perception,
+        args.duration,
+        resolution(args.resolution),
+        allow_plugin=args.allow_plugin,
     )
     recorder = None
     if rrd is not None:
@@ -149,6 +166,11 @@ def add_parser(sub: Any) -> None:
         default=None,
         help="ground_truth, lidar_benchmark, stereo, stereo+fusion or plugin:module:factory "
         "(default: the scenario's perception.source)",
+    )
+    p.add_argument(
+        "--allow-plugin",
+        action="store_true",
+        help="let the scenario's perception.source name a plug-in (code to import and run)",
     )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--rerun", default=None, help="also write a rerun recording (FILE.rrd)")
