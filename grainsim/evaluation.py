@@ -42,7 +42,14 @@ from grainsim.errors import InputError
 from ipm_eval.metrics.records import csv_cell, json_ready
 from scenes import Scenario
 from scenes.constants import BUSHEL_M3
-from scenes.world import CameraSpec, LidarMountSpec, Timeline, WorldState
+from scenes.world import (
+    IMAGE_SIZE_RULE,
+    CameraSpec,
+    LidarMountSpec,
+    Timeline,
+    WorldState,
+    image_size_allowed,
+)
 
 if TYPE_CHECKING:
     from ipm_eval.perception.ipm_output import IPMOutput
@@ -149,8 +156,8 @@ def stereo_camera(
             raise InputError("camera", f" {camera!r}: not a stereo camera (baseline_m is 0)")
     if resolution is not None:
         w, h = resolution
-        if not (8 <= w <= 8192 and 8 <= h <= 8192):
-            raise InputError("resolution", f" {w}x{h}: width and height must be in [8, 8192] px")
+        if not image_size_allowed(w, h):
+            raise InputError("resolution", f" {w}x{h}: {IMAGE_SIZE_RULE}")
         spec = dataclasses.replace(spec, width_px=w, height_px=h)
     return spec
 

@@ -41,6 +41,7 @@ def prepare(
     to allow it)."""
     from ipm_eval.perception.sources import PerceptionError, make_perception
     from scenes.operation import PerceptionSpec
+    from scenes.world import IMAGE_SIZE_RULE, image_size_allowed
 
     source = scenario.perception.source if perception is None else perception
     try:
@@ -59,8 +60,8 @@ def prepare(
         scenario = dataclasses.replace(scenario, duration_s=duration_s)
     if resolution is not None:
         w, h = resolution
-        if not (8 <= w <= 8192 and 8 <= h <= 8192):
-            raise UsageError(f"--resolution {w}x{h}: width and height must be in [8, 8192]")
+        if not image_size_allowed(w, h):
+            raise UsageError(f"--resolution {w}x{h}: {IMAGE_SIZE_RULE}")
         name = scenario.perception.camera
         cams = tuple(
             dataclasses.replace(c, width_px=w, height_px=h) if c.name == name else c

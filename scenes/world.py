@@ -43,6 +43,21 @@ MAX_IMAGE_SIDE_PX = 4096
 #: Largest camera image, px (chosen: 3840 × 2160, 4K UHD; one still of a 8192 × 8192
 #: camera needs 11.5 GB, one of 4K UHD about 1.4 GB).
 MAX_IMAGE_PIXELS = 3840 * 2160
+#: Smallest camera image side, px.
+MIN_IMAGE_SIDE_PX = 8
+#: The allowed image sizes in words, for error messages.
+IMAGE_SIZE_RULE = (
+    f"width and height must be in [{MIN_IMAGE_SIDE_PX}, {MAX_IMAGE_SIDE_PX}] px and "
+    f"width × height at most {MAX_IMAGE_PIXELS:,} px (3840 × 2160)"
+)
+
+
+def image_size_allowed(width_px: int, height_px: int) -> bool:
+    """True for a camera image size within :data:`IMAGE_SIZE_RULE`."""
+    sides = (MIN_IMAGE_SIDE_PX <= width_px <= MAX_IMAGE_SIDE_PX) and (
+        MIN_IMAGE_SIDE_PX <= height_px <= MAX_IMAGE_SIDE_PX
+    )
+    return sides and width_px * height_px <= MAX_IMAGE_PIXELS
 
 
 def check_sensor_name(name: str) -> None:
