@@ -6,11 +6,10 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 from grainsim import report
-from grainsim.cli_args import options
-from grainsim.errors import EXIT_BAD_INPUT, InputError, UsageError
+from grainsim.cli_args import options, output_dir, rerun_file
+from grainsim.errors import EXIT_BAD_INPUT, InputError, UsageError, shown
 from scenes import ScenarioError, load_scenario
 from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 
@@ -28,7 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 def _cmd_validate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.file)
     report.info(
-        f"{args.file}: ok: scenario {scenario.name!r}, cart {scenario.cart.name}, "
+        f"{shown(args.file)}: ok: scenario {scenario.name!r}, cart {scenario.cart.name}, "
         f"combine {scenario.combine.name}, tractor {scenario.tractor.name}, "
         f"grain {scenario.grain.name}, {scenario.duration_s:g} s"
     )
@@ -47,9 +46,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from grainsim.demo import run_fill_demo, write_fill_demo
 
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+    out = output_dir(args.out)
     model, series, metrics = run_fill_demo(scenario)
     written = write_fill_demo(out, model, series, metrics)
     report.table(
@@ -66,7 +63,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         ],
     )
     for path in written:
-        report.info(f"wrote {path}")
+        report.info(f"wrote {shown(path)}")
     return 0
 
 
@@ -75,11 +72,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     with options(t_s="--time"):
         request = make_request(load_scenario(args.scenario), args.camera, args.time)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
-    from grainsim.cli_args import rerun_file
-
+    out = output_dir(args.out)
     rrd = rerun_file(args.rerun)
     camera, images = render_still(request)
     name = f"{request.camera.name}_t{request.t_s:07.2f}"
@@ -98,7 +91,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
             recorder.close()
         written.append(recorder.path)
     for path in written:
-        report.info(f"wrote {path}")
+        report.info(f"wrote {shown(path)}")
     return 0
 
 

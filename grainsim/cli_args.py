@@ -5,11 +5,12 @@ function's :class:`InputError` into the command's :class:`UsageError`."""
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from grainsim.errors import InputError, UsageError
+from grainsim.errors import InputError, UsageError, shown
 
 
 @contextlib.contextmanager
@@ -32,25 +33,71 @@ def resolution(text: str | None) -> tuple[int, int] | None:
     except ValueError:
         raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
     if not (8 <= w <= 8192 and 8 <= h <= 8192):
-        raise UsageError(f"--resolution {text}: width and height must be in [8, 8192] px")
+        raise UsageError(f"--resolution {shown(text)}: width and height must be in [8, 8192] px")
     return w, h
 
 
-def output_dir(path: str | Path) -> Path:
-    """``--out``: a directory that may exist (not a file)."""
+def _writable_place(option: str, path: Path, what: str) -> None:
+    """Refuse ``path`` (a directory or file still to be made) when the nearest of its
+    ancestors that exists is not a directory, or is one this process may not write into
+    (permission bits, a read-only file system)."""
+    for parent in path.parents:
+        if not parent.exists():
+            continue
+        if not parent.is_dir():
+            raise UsageError(
+                f"{option} {shown(path)}: cannot {what} there: {shown(parent)} is not a directory"
+            )
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise UsageError(
+                f"{option} {shown(path)}: cannot {what} there: {shown(parent)} is not writable"
+            )
+        return
+
+
+def output_dir(path: str | Path, option: str = "--out") -> Path:
+    """``--out``: a directory that may exist (not a file) and can be written, checked
+    before any work: an existing one must allow writing, a missing one must be creatable
+    (the nearest existing ancestor a writable directory). Nothing is created."""
     out = Path(path)
     if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
+        raise UsageError(f"{option} {shown(out)}: exists and is not a directory")
+    if out.is_dir():
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise UsageError(f"{option} {shown(out)}: directory is not writable")
+    else:
+        _writable_place(option, out, "make a directory")
+    return out
+
+
+def output_file(path: str | Path, option: str = "--out") -> Path:
+    """An output file: not a directory, not under a file, and writable (an existing file
+    must be a regular one that allows writing), checked before any work. Nothing is
+    created."""
+    out = Path(path)
+    if out.is_dir():
+        raise UsageError(f"{option} {shown(out)}: cannot write a file there: it is a directory")
+    if out.exists():
+        if not out.is_file():
+            raise UsageError(
+                f"{option} {shown(out)}: cannot write a file there: it exists and is not a "
+                "regular file"
+            )
+        if not os.access(out, os.W_OK):
+            raise UsageError(f"{option} {shown(out)}: cannot write a file there: not writable")
+        return out
+    _writable_place(option, out, "write a file")
     return out
 
 
 def rerun_file(path: str | Path | None) -> Path | None:
-    """``--rerun``: a ``.rrd`` file name, or None."""
+    """``--rerun``: a ``.rrd`` file name that can be written (:func:`output_file`), or
+    None."""
     if path is None:
         return None
     if not str(path).endswith(".rrd"):
-        raise UsageError(f"--rerun {path}: expected a .rrd file name")
-    return Path(path)
+        raise UsageError(f"--rerun {shown(path)}: expected a .rrd file name")
+    return output_file(path, "--rerun")
 
 
 def add_executor_arguments(parser: Any) -> None:

@@ -6,9 +6,10 @@ name, tag and scale from here.
 A dataset folder ``DIR`` holds :data:`DATASET_ENTRIES`: ``dataset.json`` (what identifies
 the dataset, ``format`` :data:`DATASET_FORMAT`, ``version`` :data:`DATASET_VERSION`),
 ``frames/``, ``manifest.parquet`` (one row per frame), ``labels_legend.json`` (label id →
-name and colour, :func:`legend_json`) and the dataset card ``README.md``. Frame k is the
-folder ``frames/NNNNNN`` (:func:`frame_id`: six digits, zero-padded); per frame, only what
-the chosen sensors need is written:
+name and colour, :func:`legend_json`) and the dataset card ``README.md``; while a run
+writes, also its lock file :data:`LOCK_FILE`, which is not part of the dataset and is
+removed when the run ends. Frame k is the folder ``frames/NNNNNN`` (:func:`frame_id`: six
+digits, zero-padded); per frame, only what the chosen sensors need is written:
 
 =====================  ==============================================================
 file                   content
@@ -64,6 +65,12 @@ LEGEND = "labels_legend.json"
 CARD = "README.md"
 #: Names a dataset folder holds (``--overwrite`` removes exactly these).
 DATASET_ENTRIES = (DATASET_RECORD, FRAMES_DIR, MANIFEST, LEGEND, CARD)
+#: Largest ``dataset.json`` and ``labels_legend.json`` a reader reads, bytes (chosen: both
+#: are a few kB; 1 MiB).
+MAX_RECORD_BYTES = 1 << 20
+#: The lock file a run holds in the dataset folder while it writes (holding the run's pid);
+#: not part of the dataset: the run removes it when it ends.
+LOCK_FILE = ".grainsim-dataset.lock"
 
 #: A frame's manifest row, in its folder.
 FRAME_RECORD = "frame.json"

@@ -25,6 +25,7 @@ from grainsim.dataset_frame import DatasetJob, render_frame, worker_init
 from grainsim.dataset_writer import (
     DatasetResult,
     completed_frames,
+    output_lock,
     plan_job,
     prepare_output,
     run_dataset,
@@ -32,6 +33,7 @@ from grainsim.dataset_writer import (
     write_manifest,
     write_rerun,
 )
+from grainsim.errors import shown
 from grainsim.randomize import load_randomize
 from scenes import load_scenario
 
@@ -41,6 +43,7 @@ __all__ = [
     "DatasetResult",
     "add_parser",
     "completed_frames",
+    "output_lock",
     "plan_job",
     "prepare_output",
     "render_frame",
@@ -74,9 +77,10 @@ def _threads_per_worker(workers: int, ray: str | None) -> int:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from grainsim.cli_args import executor_choice, rerun_file
+    from grainsim.cli_args import executor_choice, output_dir, rerun_file
 
     workers = executor_choice(args.workers, args.ray)
+    output_dir(args.out)
     rerun_file(args.rerun)
     scenario = load_scenario(args.scenario)
     with options(path="--randomize"):
@@ -107,14 +111,15 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     rate = result.made / result.wall_s if result.wall_s > 0 else math.nan
     extra_rows: list[tuple[str, object, object]] = []
     if args.rerun is not None:
-        extra_rows.append(("rerun recording", job.frames, write_rerun(Path(args.rerun), out)))
+        rrd = write_rerun(Path(args.rerun), out)
+        extra_rows.append(("rerun recording", job.frames, shown(rrd)))
     report.table(
         ("wrote", "count", "path"),
         [
-            ("frames made", result.made, out / FRAMES_DIR),
-            ("frames already complete", result.skipped, out / FRAMES_DIR),
-            ("manifest rows", job.frames, result.manifest),
-            ("dataset card", 1, result.card),
+            ("frames made", result.made, shown(out / FRAMES_DIR)),
+            ("frames already complete", result.skipped, shown(out / FRAMES_DIR)),
+            ("manifest rows", job.frames, shown(result.manifest)),
+            ("dataset card", 1, shown(result.card)),
             *extra_rows,
             ("frames per second", round(rate, 3), ""),
         ],

@@ -14,16 +14,24 @@ on how many workers or which machines made it. A frame is written into a tempora
 and renamed into place, so a folder ``frames/NNNNNN`` is complete by construction; a
 resumed run skips those. At the end ``manifest.parquet`` (one row per frame) and the
 dataset card ``README.md`` (the only file holding the wall-clock time) are written.
+
+A run holds a lock on the output folder from before it looks at the folder until the card
+is written (:func:`output_lock`), so a second run on the same folder is refused instead of
+deleting the first one's temporary frames; ``overwrite`` removes only what a grainsim
+dataset of the known format writes (:func:`prepare_output`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import json
 import os
+import re
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,21 +42,27 @@ from grainsim.dataset_format import (
     CARD,
     DATASET_ENTRIES,
     DATASET_RECORD,
+    DATASET_VERSION,
     DEFAULT_LIDAR_METHOD,
     FILE_COLUMN_PREFIX,
     FRAME_RECORD,
     FRAMES_DIR,
     LEGEND,
     LIDAR_METHODS,
+    LOCK_FILE,
     MANIFEST,
+    MAX_RECORD_BYTES,
     SENSORS,
+    format_problem,
     frame_dir,
+    frame_files,
     legend_json,
     pose_key,
 )
 from grainsim.dataset_frame import DatasetJob, render_frame, stereo_cameras, worker_init
-from grainsim.errors import InputError
+from grainsim.errors import InputError, shown
 from grainsim.randomize import RandomizeSpec, resolve_presets
+from grainsim.user_files import read_regular_file
 from scenes import Scenario
 
 
@@ -87,13 +101,13 @@ def plan_job(
                 )
             if s not in available:
                 what = "stereo camera (baseline_m > 0)" if s == "stereo" else "lidar"
-                raise InputError(
-                    "sensors", f" {s}: scenario {scenario.source or scenario.name} has no {what}"
-                )
+                source = shown(scenario.source or scenario.name)
+                raise InputError("sensors", f" {s}: scenario {source} has no {what}")
     if not chosen:
         raise InputError(
             "",
-            f"scenario {scenario.source or scenario.name}: no stereo camera and no lidar to record",
+            f"scenario {shown(scenario.source or scenario.name)}: no stereo camera and no lidar "
+            "to record",
         )
     spec = RandomizeSpec() if randomize is None else randomize
     return DatasetJob(
@@ -110,65 +124,221 @@ def plan_job(
 
 # -- the output folder ------------------------------------------------------------------------
 
+#: A frame's folder under ``frames/`` (:func:`grainsim.dataset_format.frame_id`) and the
+#: temporary folder a frame is written into before it is renamed into place.
+_FRAME_DIR = re.compile(r"\d{6}")
+_TEMPORARY_FRAME_DIR = re.compile(r"\.\d{6}-.+")
+
 
 def completed_frames(out: str | Path, frames: int) -> list[int]:
     """Indices < ``frames`` whose folder is in place (complete by construction)."""
     return [k for k in range(frames) if (frame_dir(out, k) / FRAME_RECORD).is_file()]
 
 
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        on_disk = os.stat(path, follow_symlinks=False)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fd)
+    return (held.st_dev, held.st_ino) == (on_disk.st_dev, on_disk.st_ino)
+
+
+@contextlib.contextmanager
+def output_lock(out: str | Path) -> Iterator[Path]:
+    """Hold the lock of the dataset folder ``out`` (made when missing) for the block.
+
+    The lock is an ``fcntl.flock`` on :data:`~grainsim.dataset_format.LOCK_FILE` in the
+    folder, which holds the holder's pid; a second run on the same folder, of any mode, is
+    refused (:class:`InputError` naming that pid) before it looks at the folder, so it can
+    neither delete the first run's temporary frames nor write into its dataset. The lock
+    file is not part of the dataset: it is removed when the block ends, and the system
+    drops the lock of a run that was killed.
+    """
+    folder = Path(out)
+    where = shown(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError("out", f" {where}: exists and is not a directory")
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOCK_FILE
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+        except OSError as exc:
+            raise InputError(
+                "out", f" {where}: cannot open the lock file {LOCK_FILE} ({exc.strerror})"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            os.close(fd)
+            pid = holder if holder.isdigit() else "unknown"
+            raise InputError(
+                "out",
+                f" {where}: another grainsim dataset run (pid {pid}) is writing this folder; "
+                "wait for it to end",
+            ) from None
+        if _same_file(fd, path):
+            break
+        os.close(fd)  # its holder removed the file between our open and our lock: again
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        yield path
+    finally:
+        if _same_file(fd, path):
+            path.unlink()
+        os.close(fd)
+
+
+def _dataset_record(out: Path) -> dict[str, Any]:
+    """The ``dataset.json`` of the non-empty folder ``out``, or :class:`InputError` naming
+    the file when it is not the record of a grainsim dataset of a known format and
+    version (then nothing in ``out`` is a dataset's to replace)."""
+    meta = out / DATASET_RECORD
+
+    def refused(why: str) -> InputError:
+        return InputError(
+            "out",
+            f" {shown(out)}: not empty and holds no grainsim dataset ({why}); choose a new or "
+            "empty directory",
+        )
+
+    if not os.path.lexists(meta):
+        raise refused(f"no {DATASET_RECORD}")
+    try:
+        if meta.is_symlink():
+            raise ValueError("a symlink, which a dataset never writes")
+        record = json.loads(read_regular_file(meta, MAX_RECORD_BYTES))
+    except (OSError, ValueError, RecursionError) as exc:
+        raise refused(f"{shown(meta)}: unreadable: {exc}") from None
+    problem = format_problem(record)
+    if problem is None and record.get("version") != DATASET_VERSION:
+        got = record.get("version")
+        problem = f"{DATASET_RECORD} version must be {DATASET_VERSION}, got {got!r}"
+    if problem is None and not all(
+        isinstance(names, list) and all(isinstance(n, str) for n in names)
+        for names in (record.get("cameras"), record.get("lidars"))
+    ):
+        problem = f"{DATASET_RECORD} cameras and lidars must be lists of names"
+    if problem is not None:
+        raise refused(f"{shown(meta)}: {problem}")
+    return dict(record)
+
+
+def _not_the_datasets(out: Path, path: Path, why: str) -> InputError:
+    return InputError(
+        "out",
+        f" {shown(out)}: {shown(path)} is not what a grainsim dataset writes ({why}), and "
+        "only a dataset's own files are removed: move it away first",
+    )
+
+
+def _frame_folder(out: Path, folder: Path, names: set[str]) -> Path:
+    """``folder`` (a frame's or a temporary one), checked to hold only regular files of
+    ``names``; :class:`InputError` naming the first entry that is anything else."""
+    if folder.is_symlink() or not folder.is_dir():
+        raise _not_the_datasets(out, folder, "a frame folder must be a directory")
+    for entry in sorted(folder.iterdir()):
+        if entry.is_symlink() or not entry.is_file():
+            raise _not_the_datasets(out, entry, "a frame holds regular files only")
+        if entry.name not in names:
+            raise _not_the_datasets(out, entry, "no file of this dataset's frames")
+    return folder
+
+
+def _temporary_frames(out: Path, names: set[str]) -> list[Path]:
+    """The temporary folders of frames killed mid-write under ``out/frames``, each checked
+    by :func:`_frame_folder`."""
+    frames = out / FRAMES_DIR
+    if frames.is_symlink() or not frames.is_dir():
+        return []
+    return [
+        _frame_folder(out, entry, names)
+        for entry in sorted(frames.iterdir())
+        if _TEMPORARY_FRAME_DIR.fullmatch(entry.name)
+    ]
+
+
+def _dataset_entries(out: Path, record: dict[str, Any]) -> list[Path]:
+    """What ``overwrite`` removes: the :data:`DATASET_ENTRIES` in ``out``, each checked to
+    be what a dataset of ``record`` writes (regular files; ``frames/`` holding only frame
+    folders and temporary frame folders, each holding only the frame files the record's
+    cameras and LiDARs give). :class:`InputError` naming the first entry that is not; then
+    nothing is removed."""
+    names = {*frame_files(record["cameras"], record["lidars"]), FRAME_RECORD}
+    found = []
+    for name in DATASET_ENTRIES:
+        path = out / name
+        if not os.path.lexists(path):
+            continue
+        if name == FRAMES_DIR:
+            if path.is_symlink() or not path.is_dir():
+                raise _not_the_datasets(out, path, f"{FRAMES_DIR} must be a directory")
+            for entry in sorted(path.iterdir()):
+                if not (
+                    _FRAME_DIR.fullmatch(entry.name) or _TEMPORARY_FRAME_DIR.fullmatch(entry.name)
+                ):
+                    raise _not_the_datasets(out, entry, "not a frame folder")
+                _frame_folder(out, entry, names)
+        elif path.is_symlink() or not path.is_file():
+            raise _not_the_datasets(out, path, "must be a regular file")
+        found.append(path)
+    return found
+
+
 def prepare_output(job: DatasetJob, *, resume: bool, overwrite: bool) -> list[int]:
     """Make ``job.out`` ready; return the frames already complete (resume).
 
     Refuses (:class:`InputError`) a path that is a file, a non-empty folder that is not
-    a grainsim dataset, and a dataset folder without ``resume`` or ``overwrite`` (or,
-    with ``resume``, one holding a different dataset).
+    a grainsim dataset (its ``dataset.json`` missing, or not of the format and version
+    of :mod:`grainsim.dataset_format`), and a dataset folder without ``resume`` or
+    ``overwrite`` (or, with ``resume``, one holding a different dataset). ``overwrite``
+    removes the :data:`DATASET_ENTRIES` only, and only when each is what such a dataset
+    writes (:func:`_dataset_entries`; a file of the user's in ``frames/`` is refused,
+    nothing removed); ``resume`` removes only temporary frame folders. The lock file of
+    :func:`output_lock` is not counted as content.
     """
     out = Path(job.out)
+    where = shown(out)
     record = job.record()
     if out.exists() and not out.is_dir():
-        raise InputError("out", f" {out}: exists and is not a directory")
-    existing = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+        raise InputError("out", f" {where}: exists and is not a directory")
+    existing = sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) if out.is_dir() else []
+    stale: list[Path] = []
     if existing:
-        meta = out / DATASET_RECORD
-        if not meta.is_file():
-            raise InputError(
-                "out",
-                f" {out}: not empty and holds no grainsim dataset (no {DATASET_RECORD}); "
-                "choose a new or empty directory",
-            )
+        old = _dataset_record(out)
         if not (resume or overwrite):
             raise InputError(
                 "out",
-                f" {out}: already holds a dataset; pass ",
+                f" {where}: already holds a dataset; pass ",
                 "resume",
                 " to continue it or ",
                 "overwrite",
                 " to replace it",
             )
         if resume:
-            try:
-                old = json.loads(meta.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise InputError("resume", f": {meta}: unreadable ({exc})") from exc
             differs = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
             if differs:
                 raise InputError(
                     "resume",
-                    f": {out} holds a different dataset ({', '.join(differs)} differ); use ",
+                    f": {where} holds a different dataset ({', '.join(differs)} differ); use ",
                     "overwrite",
                     " to replace it",
                 )
+            names = {*frame_files(old["cameras"], old["lidars"]), FRAME_RECORD}
+            stale = _temporary_frames(out, names)
         else:
-            for name in DATASET_ENTRIES:
-                path = out / name
+            for path in _dataset_entries(out, old):
                 if path.is_dir():
                     shutil.rmtree(path)
-                elif path.exists():
+                else:
                     path.unlink()
     frames = out / FRAMES_DIR
     frames.mkdir(parents=True, exist_ok=True)
-    for stale in frames.glob(".*"):  # temporary folders of frames killed mid-write
-        shutil.rmtree(stale, ignore_errors=True)
+    for folder in stale:  # temporary folders of frames killed mid-write
+        shutil.rmtree(folder)
     _write_atomic(out / DATASET_RECORD, json.dumps(record, indent=2, sort_keys=True) + "\n")
     _write_atomic(out / LEGEND, legend_json())
     return completed_frames(out, job.frames)
@@ -299,28 +469,30 @@ def run_dataset(
     quiet: bool = False,
     command: str = "grainsim dataset",
 ) -> DatasetResult:
-    """Make every frame of ``job`` not yet complete, then the manifest and the card.
-    Raises :class:`InputError` (nothing written) when the output folder is refused
-    (:func:`prepare_output`) or ``ray`` is asked for and Ray is missing."""
+    """Make every frame of ``job`` not yet complete, then the manifest and the card, holding
+    the folder's lock (:func:`output_lock`) throughout. Raises :class:`InputError` (nothing
+    written) when the output folder is refused (:func:`prepare_output`), another run holds
+    its lock, or ``ray`` is asked for and Ray is missing."""
     from grainsim.parallel import Executor, import_ray
     from grainsim.progress import Progress
 
     start = time.perf_counter()
     if ray is not None:
         import_ray()  # a missing Ray is bad input: say so before anything is written
-    done = set(prepare_output(job, resume=resume, overwrite=overwrite))
-    todo = [k for k in range(job.frames) if k not in done]
-    executor = Executor(workers, ray=ray, initializer=worker_init, initargs=(job.threads,))
-    with executor, Progress(job.frames, initial=len(done), enabled=not quiet) as progress:
-        for _ in executor.map(functools.partial(render_frame, job), todo):
-            progress.advance()
     out = Path(job.out)
-    rows = [
-        json.loads((frame_dir(out, k) / FRAME_RECORD).read_text(encoding="utf-8"))
-        for k in range(job.frames)
-    ]
-    manifest = write_manifest(out, rows)
-    card = write_card(out, job, rows, command)
+    with output_lock(out):
+        done = set(prepare_output(job, resume=resume, overwrite=overwrite))
+        todo = [k for k in range(job.frames) if k not in done]
+        executor = Executor(workers, ray=ray, initializer=worker_init, initargs=(job.threads,))
+        with executor, Progress(job.frames, initial=len(done), enabled=not quiet) as progress:
+            for _ in executor.map(functools.partial(render_frame, job), todo):
+                progress.advance()
+        rows = [
+            json.loads((frame_dir(out, k) / FRAME_RECORD).read_text(encoding="utf-8"))
+            for k in range(job.frames)
+        ]
+        manifest = write_manifest(out, rows)
+        card = write_card(out, job, rows, command)
     return DatasetResult(len(todo), len(done), manifest, card, time.perf_counter() - start)
 
 

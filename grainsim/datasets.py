@@ -33,6 +33,7 @@ from grainsim.dataset_format import (
     lidar_file,
     pose_key,
 )
+from grainsim.errors import shown
 from scenes.heightmap import Heightmap
 from sensors.stereo import StereoCamera
 
@@ -141,7 +142,7 @@ def _png(path: Path) -> np.ndarray:
 
     coded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if coded is None or coded.dtype != np.uint16:
-        raise ValueError(f"{path}: expected an RGB, indexed or 16-bit grey PNG")
+        raise ValueError(f"{shown(path)}: expected an RGB, indexed or 16-bit grey PNG")
     return coded
 
 
@@ -159,13 +160,13 @@ class Dataset(Sequence[Frame]):
         manifest = self.path / MANIFEST
         if not manifest.is_file():
             raise FileNotFoundError(
-                f"{self.path}: no {MANIFEST} (not a finished grainsim dataset; run "
+                f"{shown(self.path)}: no {MANIFEST} (not a finished grainsim dataset; run "
                 "`grainsim dataset ... --resume` to finish it)"
             )
         self.info = json.loads((self.path / DATASET_RECORD).read_text(encoding="utf-8"))
         problem = format_problem(self.info)
         if problem is not None:
-            raise ValueError(f"{self.path}: not a grainsim dataset ({problem})")
+            raise ValueError(f"{shown(self.path)}: not a grainsim dataset ({problem})")
         self.manifest = pq.read_table(manifest)
         self._rows = self.manifest.to_pylist()
 

@@ -1,4 +1,5 @@
-"""Errors the command line reports as one line with exit status 2 (bad input)."""
+"""Errors the command line reports as one line with exit status 2 (bad input), and how a
+message shows a path a user named (:func:`shown`)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,15 @@ from collections.abc import Mapping
 
 #: Exit status for bad input (a file or argument that does not validate).
 EXIT_BAD_INPUT = 2
+
+
+def shown(value: object) -> str:
+    """A path or name as a message shows it: its text when every character is printable,
+    else quoted repr-style (``'a\\x1b[31mb'``, ``'a\\nb'``), so that a name holding an ANSI
+    escape, a newline or an undecodable byte reaches the terminal as visible characters
+    and the message stays one line."""
+    text = str(value)
+    return text if text.isprintable() else repr(text)
 
 
 class UsageError(ValueError):

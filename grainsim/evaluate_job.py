@@ -75,6 +75,7 @@ _OPTIONS = {
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
     from grainsim.cli_args import options, output_dir, resolution
+    from grainsim.errors import shown
 
     out = output_dir(args.out)
     conditions = None if args.conditions is None else args.conditions.split(",")
@@ -116,7 +117,7 @@ def _cmd(args: argparse.Namespace) -> int:
         )
     report.table(("source", "frames", "not ready", "MAE cm", "coverage"), rows)
     report.info(f"confidently wrong: {_fmt_rate(summary['ipm']['confidently_wrong_rate'])}")
-    report.info(f"wrote {len(written)} files into {out}")
+    report.info(f"wrote {len(written)} files into {shown(out)}")
     return 0
 
 

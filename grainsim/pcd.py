@@ -14,6 +14,8 @@ from typing import Literal
 
 import numpy as np
 
+from grainsim.errors import shown
+
 #: PCD TYPE/SIZE of the numpy dtypes a field may have.
 _PCD_TYPES: dict[np.dtype, tuple[str, int]] = {
     np.dtype(np.float32): ("F", 4),
@@ -121,7 +123,7 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
             break
     names = header["FIELDS"]
     if any(c != "1" for c in header.get("COUNT", ["1"] * len(names))):
-        raise ValueError(f"{path}: only COUNT 1 fields are supported, got {header['COUNT']}")
+        raise ValueError(f"{shown(path)}: only COUNT 1 fields are supported, got {header['COUNT']}")
     dtypes = [
         _NUMPY_TYPES[(t, int(s))] for t, s in zip(header["TYPE"], header["SIZE"], strict=True)
     ]
@@ -142,4 +144,4 @@ def read_pcd(path: str | Path) -> dict[str, np.ndarray]:
             name: np.array([float(v) if d.kind == "f" else int(v) for v in table[:, k]], dtype=d)
             for k, (name, d) in enumerate(zip(names, dtypes, strict=True))
         }
-    raise ValueError(f"{path}: DATA {kind} is not supported (binary or ascii)")
+    raise ValueError(f"{shown(path)}: DATA {kind} is not supported (binary or ascii)")

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from grainsim.cli_args import add_executor_arguments
-from grainsim.errors import UsageError
+from grainsim.errors import UsageError, shown
 from grainsim.evaluation import CONDITIONS, DEFAULT_STATES
 from grainsim.placement_spec import load_mounts
 from grainsim.placement_study import (
@@ -136,7 +136,7 @@ def _cmd(args: argparse.Namespace) -> int:
     for key in ("auger_beats_combine_body", "mid_tube_beats_boot"):
         value = summary[key]
         report.info(f"{key}: {'n/a' if value is None else str(value).lower()}")
-    report.info(f"wrote {len(written)} files into {out}")
+    report.info(f"wrote {len(written)} files into {shown(out)}")
     return 0
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from grainsim.errors import InputError
+from grainsim.errors import InputError, shown
 from scenes.suggest import did_you_mean
 from scenes.world import MountSpec
 
@@ -82,7 +82,7 @@ class _Spec:
         self.source = source
 
     def fail(self, key: str, value: Any, allowed: str) -> typing.NoReturn:
-        raise InputError("", f"{self.source}: {key} = {value!r}: {allowed}")
+        raise InputError("", f"{shown(self.source)}: {key} = {value!r}: {allowed}")
 
     def mapping(self, value: Any, key: str, allowed: Sequence[str]) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
@@ -290,16 +290,16 @@ def load_mounts(path: str | Path) -> list[Placement]:
     try:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise InputError("path", f" {p}: cannot read file ({exc.strerror})") from None
+        raise InputError("path", f" {shown(p)}: cannot read file ({exc.strerror})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise InputError("", f"{p}: not valid YAML{where}: {problem}") from None
+        raise InputError("", f"{shown(p)}: not valid YAML{where}: {problem}") from None
     if not isinstance(data, Mapping) or not data:
         raise InputError(
             "",
-            f"{p}: the top level must be a mapping with any of {', '.join(_SPEC_SECTIONS)}, "
+            f"{shown(p)}: the top level must be a mapping with any of {', '.join(_SPEC_SECTIONS)}, "
             f"got {data!r}",
         )
     spec.mapping(data, "", _SPEC_SECTIONS)
@@ -317,21 +317,23 @@ def load_mounts(path: str | Path) -> list[Placement]:
 def check_placements(placements: Sequence[Placement], source: str) -> None:
     """InputError when the list is empty, too long, or repeats a name or a mount."""
     if not placements:
-        raise InputError("", f"{source}: no placements")
+        raise InputError("", f"{shown(source)}: no placements")
     if len(placements) > MAX_PLACEMENTS:
         raise InputError(
-            "", f"{source}: {len(placements)} placements: at most {MAX_PLACEMENTS} allowed"
+            "", f"{shown(source)}: {len(placements)} placements: at most {MAX_PLACEMENTS} allowed"
         )
     names: dict[str, int] = {}
     mounts: dict[MountSpec, str] = {}
     for p in placements:
         if p.name in names:
             raise InputError(
-                "", f"{source}: placement name {p.name!r} appears twice; names must be unique"
+                "",
+                f"{shown(source)}: placement name {p.name!r} appears twice; names must be unique",
             )
         if p.mount in mounts:
             raise InputError(
-                "", f"{source}: placement {p.name!r} has the same mount as {mounts[p.mount]!r}"
+                "",
+                f"{shown(source)}: placement {p.name!r} has the same mount as {mounts[p.mount]!r}",
             )
         names[p.name] = 1
         mounts[p.mount] = p.name

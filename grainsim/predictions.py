@@ -5,15 +5,21 @@ frame, the IPM message and the optional disparity, each read back or reported as
 
 from __future__ import annotations
 
+import io
+import json
+import math
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from grainsim.dataset_format import kitti_decode
+from grainsim.errors import shown
+from grainsim.user_files import MIB, read_regular_file
+from scenes.heightmap import IPM_GRID_SHAPE
 
 if TYPE_CHECKING:
     from ipm_eval import IPMOutput
@@ -23,7 +29,29 @@ IPM_SUFFIXES = (".npz", ".json")
 #: Suffixes of a disparity prediction file (appended to ``<frame_id>_disparity``).
 DISPARITY_SUFFIXES = (".png", ".npy")
 
+#: Largest IPM ``.json`` file read, bytes (chosen: a message is about 10 kB of JSON; 1 MiB
+#: leaves room for any indentation). A larger file is malformed.
+MAX_JSON_BYTES = MIB
+#: Largest IPM ``.npz`` file read, bytes (chosen: a message is a few kB; 64 MiB leaves room
+#: for extra arrays a perception stores alongside). A larger file is malformed.
+MAX_NPZ_BYTES = 64 * MIB
+#: The arrays of an IPM ``.npz`` that are read, and the most bytes each may declare in its
+#: ``.npy`` header (chosen: the grid in float64, the largest legitimate member); the grid
+#: arrays must declare the shape of the grid itself. Checked before an array is read.
+NPZ_MEMBERS = ("heights_m", "mask", "status", "timestamp_s", "impact_cell")
+MAX_NPZ_MEMBER_BYTES = IPM_GRID_SHAPE[0] * IPM_GRID_SHAPE[1] * 8
+#: Largest disparity file read: this many bytes per ground-truth pixel (a float64 ``.npy``)
+#: plus :data:`DISPARITY_SLACK_BYTES` (chosen: headers, and PNG coding that grows a little).
+MAX_DISPARITY_BYTES_PER_PX = 8
+DISPARITY_SLACK_BYTES = MIB
+#: Largest predicted height read, m, either side of the rim (chosen: the squares of the
+#: errors of all 576 cells still sum to a finite float64, so every figure of a frame is
+#: finite). Heights are compared in float64: one that float32 cannot hold (3.4e38 m and
+#: over) is a wrong height, not an unseen cell.
+MAX_HEIGHT_M = 1e150
+
 _ZIP_MAGIC = b"PK\x03\x04"
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @dataclass(frozen=True)
@@ -43,17 +71,130 @@ class Problem:
     reason: str
 
     def line(self) -> str:
-        """One line for stderr."""
-        return f"predictions: {self.file}: {self.kind}: {self.reason}"
+        """One line for stderr (the name quoted when it holds control characters)."""
+        return f"predictions: {shown(self.file)}: {self.kind}: {self.reason}"
 
 
-def read_ipm_prediction(pred_dir: Path, fid: str) -> tuple[IPMOutput | None, str, Problem | None]:
-    """The IPM message of frame ``fid`` in ``pred_dir``.
+@dataclass(frozen=True, eq=False)
+class IPMPrediction:
+    """An IPM prediction file read back: the message, and its heights in float64.
 
-    Returns (message or None, file name or "", problem or None).
+    ``heights_m``: (32, 18) float64, m relative to the near rim, NaN = not seen; the
+    message's float32 heights, except where a seen height is too large for float32 (the
+    message holds inf there), which hold the file's height quantised in float64.
     """
+
+    message: IPMOutput
+    heights_m: np.ndarray
+
+
+def _quantised_f64(heights_m: np.ndarray) -> np.ndarray:
+    """Heights on the 5 cm grid as :func:`ipm_eval.perception.ipm_output.quantise_heights`
+    rounds them, kept in float64."""
+    from ipm_eval.perception.ipm_output import HEIGHT_STEP_M, QUANT_TIE_TOL_STEPS
+
+    r = np.asarray(heights_m, dtype=np.float64) / HEIGHT_STEP_M
+    k = np.sign(r) * np.floor(np.abs(r) + 0.5 + QUANT_TIE_TOL_STEPS)
+    return k * HEIGHT_STEP_M + 0.0
+
+
+def _checked_heights(message: IPMOutput, raw_m: np.ndarray) -> np.ndarray:
+    """The float64 heights of :class:`IPMPrediction`; ValueError naming the first cell
+    seen whose height is beyond :data:`MAX_HEIGHT_M`."""
+    heights = message.heights_m.astype(np.float64)
+    seen = ~np.isnan(heights)
+    raw = np.where(seen, np.asarray(raw_m, dtype=np.float64), 0.0)
+    beyond = seen & ~(np.abs(raw) <= MAX_HEIGHT_M)
+    if np.any(beyond):
+        i, j = np.argwhere(beyond)[0]
+        raise ValueError(
+            f"IPM heights_m must be within ±{MAX_HEIGHT_M:g} m where the mask is true, got "
+            f"{float(raw[i, j])!r} m at cell ({i}, {j})"
+        )
+    overflowed = np.isinf(heights)
+    heights[overflowed] = _quantised_f64(raw[overflowed])
+    return heights
+
+
+def _read_json(data: bytes) -> IPMPrediction:
     from ipm_eval import IPMOutput
 
+    try:
+        doc = json.loads(data)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"IPM JSON text is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise ValueError("IPM JSON text nests arrays or objects too deeply to parse") from None
+    with np.errstate(over="ignore"):  # float32 inf for |h| >= 3.4e38 m: _checked_heights
+        message = IPMOutput.from_dict(doc)
+    raw = np.array(
+        [[math.nan if v is None else v for v in row] for row in doc["heights_m"]],
+        dtype=np.float64,
+    )
+    return IPMPrediction(message, _checked_heights(message, raw))
+
+
+def _npy_header(member: Any) -> tuple[tuple[int, ...], np.dtype[Any]]:
+    """The shape and dtype an ``.npy`` stream declares (nothing more is read)."""
+    version = np.lib.format.read_magic(member)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+    else:
+        raise ValueError(f".npy format version {version[0]}.{version[1]} is not read (1.0, 2.0)")
+    if any(n < 0 for n in shape):
+        raise ValueError(f".npy header declares a negative shape {tuple(shape)}")
+    return tuple(shape), dtype
+
+
+def _check_npz_members(data: bytes) -> None:
+    """ValueError when an array of :data:`NPZ_MEMBERS` declares more than it may: a grid
+    array a shape other than the grid's, any of them more than
+    :data:`MAX_NPZ_MEMBER_BYTES`. Only the ``.npy`` headers are read."""
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        names = set(archive.namelist())
+        for key in NPZ_MEMBERS:
+            if f"{key}.npy" not in names:
+                continue
+            with archive.open(f"{key}.npy") as member:
+                shape, dtype = _npy_header(member)
+            if key in ("heights_m", "mask") and shape != IPM_GRID_SHAPE:
+                raise ValueError(
+                    f"IPM npz {key} must have shape {IPM_GRID_SHAPE}, got {shape} (declared)"
+                )
+            nbytes = math.prod(shape) * dtype.itemsize
+            if nbytes > MAX_NPZ_MEMBER_BYTES:
+                raise ValueError(
+                    f"IPM npz {key} declares a {dtype} array of shape {shape} ({nbytes} bytes); "
+                    f"at most {MAX_NPZ_MEMBER_BYTES} bytes are read"
+                )
+
+
+def _read_npz(path: Path, data: bytes) -> IPMPrediction:
+    from ipm_eval import IPMOutput
+
+    if data[:4] != _ZIP_MAGIC:
+        raise ValueError("not an .npz (zip) file")
+    _check_npz_members(data)
+    with np.errstate(over="ignore"):  # float32 inf for |h| >= 3.4e38 m: _checked_heights
+        message = IPMOutput.from_npz(path)
+    with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+        raw = np.asarray(arrays["heights_m"])
+    return IPMPrediction(message, _checked_heights(message, raw))
+
+
+def read_ipm_prediction(
+    pred_dir: Path, fid: str
+) -> tuple[IPMPrediction | None, str, Problem | None]:
+    """The IPM message of frame ``fid`` in ``pred_dir``.
+
+    Returns (prediction or None, file name or "", problem or None). Only a regular file of
+    at most :data:`MAX_NPZ_BYTES` (``.npz``) or :data:`MAX_JSON_BYTES` (``.json``) is read,
+    an ``.npz`` array only once its header declares what :data:`NPZ_MEMBERS` allows; any
+    other file, and one that does not parse (nested too deeply, a number out of range, a
+    seen height that is not finite or beyond :data:`MAX_HEIGHT_M`), is malformed.
+    """
     present = [fid + s for s in IPM_SUFFIXES if (pred_dir / (fid + s)).exists()]
     if not present:
         names = " or ".join(fid + s for s in IPM_SUFFIXES)
@@ -65,17 +206,51 @@ def read_ipm_prediction(pred_dir: Path, fid: str) -> tuple[IPMOutput | None, str
     path = pred_dir / name
     try:
         if name.endswith(".npz"):
-            with path.open("rb") as f:
-                if f.read(4) != _ZIP_MAGIC:
-                    raise ValueError("not an .npz (zip) file")
-            with zipfile.ZipFile(path):  # a broken archive fails here, file closed
-                pass
-            message = IPMOutput.from_npz(path)
+            prediction = _read_npz(path, read_regular_file(path, MAX_NPZ_BYTES))
         else:
-            message = IPMOutput.from_json(path.read_bytes())
-    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            prediction = _read_json(read_regular_file(path, MAX_JSON_BYTES))
+    except (
+        OSError,
+        ValueError,
+        TypeError,
+        KeyError,
+        EOFError,
+        OverflowError,
+        RecursionError,
+        zipfile.BadZipFile,
+    ) as exc:
         return None, name, Problem(fid, name, "malformed", "ipm", _one_line(exc))
-    return message, name, None
+    return prediction, name, None
+
+
+def _read_disparity_png(data: bytes, shape: tuple[int, int]) -> np.ndarray:
+    import cv2
+
+    if data[:8] != _PNG_MAGIC or data[12:16] != b"IHDR":
+        raise ValueError("expected a 16-bit grey KITTI PNG, got a file that is not a PNG")
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if (height, width) != shape:
+        raise ValueError(f"shape {(height, width)}, but the ground truth is {shape} (H, W)")
+    coded = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if coded is None or coded.dtype != np.uint16 or coded.ndim != 2:
+        what = "unreadable" if coded is None else f"{coded.dtype} {coded.shape}"
+        raise ValueError(f"expected a 16-bit grey KITTI PNG, got {what}")
+    return kitti_decode(coded).astype(np.float64)
+
+
+def _read_disparity_npy(data: bytes, shape: tuple[int, int]) -> np.ndarray:
+    stream = io.BytesIO(data)
+    try:
+        declared, dtype = _npy_header(stream)
+    except ValueError:
+        raise ValueError("expected a float .npy array of disparities, px") from None
+    if dtype.kind not in "fiu" or dtype.itemsize > MAX_DISPARITY_BYTES_PER_PX:
+        raise ValueError("expected a float .npy array of disparities, px")
+    if declared != shape:
+        raise ValueError(f"shape {declared}, but the ground truth is {shape} (H, W)")
+    stream.seek(0)
+    array = np.lib.format.read_array(stream, allow_pickle=False)
+    return np.asarray(array).astype(np.float64)
 
 
 def read_disparity_prediction(
@@ -85,6 +260,9 @@ def read_disparity_prediction(
 
     ``shape``: the ground truth's (H, W), or None when the dataset holds no disparity.
     Returns (disparity or None, file name or "", problem or None); no file is no problem.
+    Only a regular file of at most :data:`MAX_DISPARITY_BYTES_PER_PX` bytes per pixel of
+    ``shape`` (plus :data:`DISPARITY_SLACK_BYTES`) is read, and an image or array only once
+    its header declares ``shape``.
     """
     stem = f"{fid}_disparity"
     present = [stem + s for s in DISPARITY_SUFFIXES if (pred_dir / (stem + s)).exists()]
@@ -98,25 +276,15 @@ def read_disparity_prediction(
         reason = "the dataset holds no ground-truth disparity (no stereo camera)"
         return None, name, Problem(fid, name, "malformed", "disparity", reason)
     path = pred_dir / name
+    limit = shape[0] * shape[1] * MAX_DISPARITY_BYTES_PER_PX + DISPARITY_SLACK_BYTES
     try:
+        data = read_regular_file(path, limit)
         if name.endswith(".png"):
-            import cv2
-
-            coded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if coded is None or coded.dtype != np.uint16 or coded.ndim != 2:
-                what = "unreadable" if coded is None else f"{coded.dtype} {coded.shape}"
-                raise ValueError(f"expected a 16-bit grey KITTI PNG, got {what}")
-            disparity = kitti_decode(coded).astype(np.float64)
+            disparity = _read_disparity_png(data, shape)
         else:
-            array = np.load(path, allow_pickle=False)
-            if not isinstance(array, np.ndarray) or array.dtype.kind not in "fiu":
-                raise ValueError("expected a float .npy array of disparities, px")
-            disparity = array.astype(np.float64)
+            disparity = _read_disparity_npy(data, shape)
     except (OSError, ValueError, EOFError) as exc:
         return None, name, Problem(fid, name, "malformed", "disparity", _one_line(exc))
-    if disparity.shape != shape:
-        reason = f"shape {disparity.shape}, but the ground truth is {shape} (H, W)"
-        return None, name, Problem(fid, name, "malformed", "disparity", reason)
     return disparity, name, None
 
 

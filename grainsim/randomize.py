@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from grainsim.errors import InputError
+from grainsim.errors import InputError, shown
 from scenes import (
     CameraSpec,
     DustSpec,
@@ -174,19 +174,19 @@ def load_randomize(path: str | Path | None) -> RandomizeSpec:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise InputError("path", f" {path}: cannot read file ({exc.strerror})") from exc
+        raise InputError("path", f" {shown(path)}: cannot read file ({exc.strerror})") from exc
     try:
         raw = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise InputError("", f"{path}: not valid YAML{where}: {problem}") from exc
+        raise InputError("", f"{shown(path)}: not valid YAML{where}: {problem}") from exc
     return parse_randomize(raw or {}, str(path), text)
 
 
 def _fail(source: str, key: str, value: Any, allowed: str) -> InputError:
-    return InputError("", f"{source}: {key} = {value!r}: {allowed}")
+    return InputError("", f"{shown(source)}: {key} = {value!r}: {allowed}")
 
 
 def _unknown(source: str, key: str, value: Any, allowed: tuple[str, ...]) -> InputError:

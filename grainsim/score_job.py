@@ -14,11 +14,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from grainsim.cli_args import options
+from grainsim.cli_args import options, output_file
 from grainsim.dataset_format import DATASET_FORMAT, SCORES_FORMAT, SCORES_VERSION
-from grainsim.errors import UsageError
+from grainsim.errors import UsageError, shown
 from grainsim.evaluation import DEFAULT_P, DEFAULT_Q
-from grainsim.predictions import read_disparity_prediction, read_ipm_prediction
+from grainsim.predictions import IPMPrediction, read_disparity_prediction, read_ipm_prediction
 from grainsim.scoring import (
     BAD_N_THRESHOLD_PX,
     DEFAULT_OUT_NAME,
@@ -47,6 +47,7 @@ __all__ = [
     "MAX_PROBLEM_LINES",
     "SCORES_FORMAT",
     "SCORES_VERSION",
+    "IPMPrediction",
     "Problem",
     "Scores",
     "add_parser",
@@ -84,7 +85,10 @@ def _cmd(args: argparse.Namespace) -> int:
     pred_dir = Path(args.predictions)
     out = Path(args.out) if args.out is not None else pred_dir / DEFAULT_OUT_NAME
     if out.suffix != ".json":
-        raise UsageError(f"--out {out}: must name a .json file (the table goes next to it)")
+        raise UsageError(f"--out {shown(out)}: must name a .json file (the table goes next to it)")
+    if args.out is not None or pred_dir.is_dir():  # else --predictions is refused first
+        output_file(out)
+        output_file(out.with_suffix(".csv"))
     skip = {DEFAULT_OUT_NAME, Path(DEFAULT_OUT_NAME).stem + ".csv"}
     if out.parent.resolve() == pred_dir.resolve():
         skip |= {out.name, out.with_suffix(".csv").name}
@@ -98,12 +102,11 @@ def _cmd(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             skip_names=sorted(skip),
         )
-    if out.is_dir() or any(d.exists() and not d.is_dir() for d in out.parents):
-        raise UsageError(f"--out {out}: cannot write a file there (a directory, or under a file)")
     for k, problem in enumerate(scores.problems):
         if k == MAX_PROBLEM_LINES:
             report.warning(
-                f"predictions: {len(scores.problems) - k} more problems (all listed in {out})"
+                f"predictions: {len(scores.problems) - k} more problems "
+                f"(all listed in {shown(out)})"
             )
             break
         report.warning(problem.line())
@@ -137,7 +140,7 @@ def _cmd(args: argparse.Namespace) -> int:
         ],
     )
     for path in scores.write(out):
-        report.info(f"wrote {path}")
+        report.info(f"wrote {shown(path)}")
     return 0
 
 

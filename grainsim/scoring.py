@@ -28,8 +28,16 @@ digits, zero-padded (``000000``, ``000001``, ...; :func:`frame_id`,
     estimate).
 
 A frame whose IPM file is absent is *missing*; one that does not read back (or whose
-disparity does not), or that has both an ``.npz`` and a ``.json``, is *malformed*. Both are
-listed by name and counted in the output and on stderr, and never stop the run. Other
+disparity does not), or that has both an ``.npz`` and a ``.json``, is *malformed*. Only
+regular files are read (symlinks followed), at most 1 MiB of ``.json``, 64 MiB of ``.npz``
+and 8 bytes per ground-truth pixel (plus 1 MiB) of disparity; an ``.npz`` array, a ``.npy``
+or a PNG only once its header declares the expected shape ((32, 18), or the ground
+truth's (H, W)). A FIFO, a device, a larger file, JSON nested too deeply to parse, a
+number out of range (a timestamp of 10**400) and a seen height that is not finite or
+beyond ±1e150 m are malformed too (:mod:`grainsim.predictions`). Heights are compared in
+float64, so a height float32 cannot hold (1e39 m) is a wrong height, not an unseen cell.
+Missing and malformed files are listed by name with the reason and counted in the output
+and on stderr, and never stop the run. Other
 ``.npz``/``.json``/``.png``/``.npy`` files that belong to no frame are listed as
 *unmatched* (a misnamed file is the usual cause of a missing frame).
 
@@ -97,13 +105,14 @@ from grainsim.dataset_format import (
     DATASET_RECORD,
     LEGEND,
     MANIFEST,
+    MAX_RECORD_BYTES,
     SCORES_FORMAT,
     SCORES_VERSION,
     format_problem,
     frame_id,
     label_name,
 )
-from grainsim.errors import InputError
+from grainsim.errors import InputError, shown
 from grainsim.evaluation import DEFAULT_P, DEFAULT_Q
 from grainsim.predictions import (
     DISPARITY_SUFFIXES,
@@ -113,6 +122,7 @@ from grainsim.predictions import (
     read_ipm_prediction,
     unmatched_files,
 )
+from grainsim.user_files import read_regular_file
 from ipm_eval.metrics.records import csv_cell, json_ready
 from render.geometry import Label
 
@@ -241,32 +251,33 @@ def open_dataset(dataset_dir: str | Path) -> Dataset:
     from grainsim.datasets import load
 
     folder = Path(dataset_dir)
+    where = shown(folder)
     if not folder.is_dir():
-        raise InputError("dataset_dir", f" {folder}: not a directory")
+        raise InputError("dataset_dir", f" {where}: not a directory")
     meta = folder / DATASET_RECORD
     try:
-        record = json.loads(meta.read_text(encoding="utf-8"))
+        record = json.loads(read_regular_file(meta, MAX_RECORD_BYTES))
     except FileNotFoundError:
         raise InputError(
-            "dataset_dir", f" {folder}: not a grainsim dataset (no {DATASET_RECORD})"
+            "dataset_dir", f" {where}: not a grainsim dataset (no {DATASET_RECORD})"
         ) from None
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         raise InputError(
-            "dataset_dir", f" {folder}: {DATASET_RECORD} is unreadable ({exc})"
+            "dataset_dir", f" {where}: {DATASET_RECORD} is unreadable ({exc})"
         ) from None
     problem = format_problem(record)
     if problem is not None:
-        raise InputError("dataset_dir", f" {folder}: not a grainsim dataset ({problem})")
+        raise InputError("dataset_dir", f" {where}: not a grainsim dataset ({problem})")
     if not (folder / MANIFEST).is_file():
         raise InputError(
             "dataset_dir",
-            f" {folder}: not a finished grainsim dataset (no {MANIFEST}; run "
+            f" {where}: not a finished grainsim dataset (no {MANIFEST}; run "
             "`grainsim dataset ... --resume` to finish it)",
         )
     try:
         return load(folder)
     except (OSError, ValueError, KeyError) as exc:
-        raise InputError("dataset_dir", f" {folder}: unreadable ({exc})") from None
+        raise InputError("dataset_dir", f" {where}: unreadable ({exc})") from None
 
 
 # -- scoring --------------------------------------------------------------------------------
@@ -287,16 +298,20 @@ def score_frame(
     true_cell: tuple[int, int] | None,
     p: int,
     q: int,
+    heights_m: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The IPM figures of one frame.
 
     message: the :class:`ipm_eval.IPMOutput` predicted. truth_m: (32, 18) float32
     ground-truth heights above the near rim, m, NaN = no truth. true_cell: the true impact
     cell or None. p, q: Eq. 6.11 half-window along and across the cart, cells.
+    heights_m: the predicted heights in float64 (:class:`grainsim.predictions.IPMPrediction`,
+    which keeps a height float32 cannot hold), m; default the message's.
     """
     from ipm_eval.metrics.errors import confidently_wrong, heightmap_errors, neighbourhood_mae
 
-    err = heightmap_errors(message.heights_m, truth_m)
+    predicted = message.heights_m if heights_m is None else heights_m
+    err = heightmap_errors(predicted, truth_m)
     row: dict[str, Any] = {
         "status": message.status,
         "timestamp_s": message.timestamp_s,
@@ -311,7 +326,7 @@ def score_frame(
         else math.nan
     )
     if true_cell is not None:
-        nb = neighbourhood_mae(message.heights_m, truth_m, true_cell, p, q)
+        nb = neighbourhood_mae(predicted, truth_m, true_cell, p, q)
         row["neighbourhood_mae_m"] = nb.mae_m
         row["neighbourhood_n_available"] = nb.n_available
     else:
@@ -356,8 +371,8 @@ def score_disparity(
 def _grain_label(dataset_dir: Path) -> int | None:
     """The grain's label id in the dataset's legend (None when the legend names none)."""
     try:
-        legend = json.loads((dataset_dir / LEGEND).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        legend = json.loads(read_regular_file(dataset_dir / LEGEND, MAX_RECORD_BYTES))
+    except (OSError, ValueError, RecursionError):
         return None
     grain = label_name(Label.GRAIN)
     ids = [int(k) for k, v in legend.items() if isinstance(v, dict) and v.get("name") == grain]
@@ -400,7 +415,7 @@ def score_predictions(
     pred_dir = Path(predictions_dir)
     if not pred_dir.is_dir():
         what = "does not exist" if not pred_dir.exists() else "is not a directory"
-        raise InputError("predictions_dir", f" {pred_dir}: {what}")
+        raise InputError("predictions_dir", f" {shown(pred_dir)}: {what}")
     cameras = list(data.info.get("cameras", []))
     if camera is not None and camera not in cameras:
         have = ", ".join(cameras) if cameras else "none"
@@ -417,7 +432,8 @@ def score_predictions(
                 frame = data[k]
             except (OSError, ValueError, KeyError) as exc:
                 raise InputError(
-                    "dataset_dir", f" {dataset_dir}: frame {k}: ground truth unreadable ({exc})"
+                    "dataset_dir",
+                    f" {shown(dataset_dir)}: frame {k}: ground truth unreadable ({exc})",
                 ) from None
             fid = frame_id(frame.index)
             ids.append(fid)
@@ -434,13 +450,22 @@ def score_predictions(
                 impact_cell=None,
                 neighbourhood_n_available=0,
             )
-            message, name, problem = read_ipm_prediction(pred_dir, fid)
+            prediction, name, problem = read_ipm_prediction(pred_dir, fid)
             row["file"] = name
             row["prediction"] = "ok" if problem is None else problem.kind
             if problem is not None:
                 problems.append(problem)
-            if message is not None:
-                row.update(score_frame(message, frame.ipm_heights_m, frame.ipm_impact_cell, p, q))
+            if prediction is not None:
+                row.update(
+                    score_frame(
+                        prediction.message,
+                        frame.ipm_heights_m,
+                        frame.ipm_impact_cell,
+                        p,
+                        q,
+                        heights_m=prediction.heights_m,
+                    )
+                )
             sample = frame.stereo.get(cam) if cam is not None else None
             truth_px = None if sample is None else sample.disparity_px
             shape = None if truth_px is None else truth_px.shape
