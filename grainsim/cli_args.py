@@ -25,15 +25,18 @@ def options(**names: str) -> Iterator[None]:
 
 
 def resolution(text: str | None) -> tuple[int, int] | None:
-    """``WIDTHxHEIGHT`` → (width, height) px, each in [8, 8192]; None stays None."""
+    """``WIDTHxHEIGHT`` → (width, height) px within :data:`scenes.world.IMAGE_SIZE_RULE`;
+    None stays None."""
+    from scenes.world import IMAGE_SIZE_RULE, image_size_allowed
+
     if text is None:
         return None
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise UsageError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
-    if not (8 <= w <= 8192 and 8 <= h <= 8192):
-        raise UsageError(f"--resolution {shown(text)}: width and height must be in [8, 8192] px")
+    if not image_size_allowed(w, h):
+        raise UsageError(f"--resolution {shown(text)}: {IMAGE_SIZE_RULE}")
     return w, h
 
 

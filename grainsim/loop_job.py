@@ -14,7 +14,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING, Any
 
-from grainsim.errors import UsageError
+from grainsim.errors import UsageError, shown
 from scenes import Scenario, ScenarioError, load_scenario
 
 if TYPE_CHECKING:
@@ -154,7 +154,7 @@ def _cmd(args: argparse.Namespace) -> int:
     if recorder is not None:
         written.append(recorder.path)
     report.table(("", "value", ""), summary_rows(result.metrics))
-    report.info(f"wrote {len(written)} files: {', '.join(str(p) for p in written)}")
+    report.info(f"wrote {len(written)} files: {', '.join(shown(p) for p in written)}")
     return 0
 
 

@@ -69,7 +69,8 @@ def test_bad_arguments_name_the_parameter_without_option_names(kwargs: dict, mat
         (["--p", "40"], "grainsim: error: --p 40: must be an integer in [0, 32] cells"),
         (
             ["--resolution", "8x9000"],
-            "grainsim: error: --resolution 8x9000: width and height must be in [8, 8192] px",
+            "grainsim: error: --resolution 8x9000: width and height must be in [8, 4096] px "
+            "and width × height at most 8,294,400 px (3840 × 2160)",
         ),
         (
             ["--lidar", "roof"],
