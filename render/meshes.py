@@ -60,6 +60,11 @@ corners violate the same half-space. The test never drops a visible box (any poi
 the frustum satisfies all five) but may keep a box that only grazes it. Culling is decided
 once at :func:`build_scene`; rebuild if the cameras move relative to the vehicles by more
 than the margin. ``cameras=None`` culls nothing; an empty sequence culls everything.
+
+The module is longer than the project's ~600 lines because the parts, their updaters,
+the culling boxes and the vehicle-mesh cache share one convention for a part (name,
+label, material, arrays it owns) that :func:`update_scene` relies on; the meshes of each
+vehicle are built in :mod:`render.vehicles` and the particles in :mod:`render.particles`.
 """
 
 from __future__ import annotations

@@ -63,6 +63,11 @@ GPU buffers are cached per :class:`~render.geometry.MeshPart` (by identity and
 ``version``): only changed parts are uploaded again, and buffers of parts no longer in
 the scene are freed. Rendering is deterministic: the same scene, camera and lights give
 the same bytes, in any process and with any llvmpipe thread count.
+
+The module is longer than the project's ~600 lines because :class:`Rasterizer` is one
+owner of one OpenGL context: its programs, buffers, shadow map, scissor and readback share
+that state; the shaders are in :mod:`render.shaders`, the lights in :mod:`render.lights`,
+the context in :mod:`render.gl_context`.
 """
 
 from __future__ import annotations

@@ -24,6 +24,11 @@ limits, each a constant below: the bytes of a scenario and the files it extends
 their anchors' content (:data:`MAX_SCENARIO_NODES`), nesting depth
 (:data:`MAX_NESTING_DEPTH`) and the length of the ``extends`` chain
 (:data:`MAX_EXTENDS_CHAIN`).
+
+The module is longer than the project's ~600 lines because reading the files (with their
+limits), building the typed scenario and the rules across sections share the merge record
+that lets every error name the file that set the value; the three are marked sections
+(``# -- files``, ``# -- validation``, ``# -- rules across sections``).
 """
 
 from __future__ import annotations

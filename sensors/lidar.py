@@ -57,6 +57,10 @@ max_range_m] returns, unless dropped (probability ``dropout``); its range gets
 n ~ N(μ, σ(d)²), σ(d) = a + b·d, added along its ray (seed: n ~ N(μ, σ²) along
 (X, Y, Z)). A draw with rng takes ``rng.random(n)`` then ``rng.standard_normal(n)`` for
 all n beams, whatever they hit, so the same rng state gives the same cloud.
+
+The module is longer than the project's ~600 lines because the beam pattern, the presets,
+the two scan methods and the noise all read one :class:`LidarSpec` and are tested as one
+scan; each method's steps are helpers of :class:`Lidar`.
 """
 
 from __future__ import annotations

@@ -36,9 +36,9 @@ def workdir(tmp_path: Path) -> Path:
 
 
 def _loop(workdir: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    command = [sys.executable, "-m", "grainsim", "loop", "scenario.yaml", "--out", "out"]
     return subprocess.run(
-        [sys.executable, "-m", "grainsim", "loop", "scenario.yaml", "--out", "out", "--quiet"]
-        + list(extra),
+        [*command, "--quiet", *extra],
         cwd=workdir,
         capture_output=True,
         text=True,
