@@ -105,6 +105,18 @@ def _non_negative(name: str, value: float) -> float:
     return v
 
 
+def grid_size(length_m: float, width_m: float, cell_m: float) -> tuple[int, int, int]:
+    """(nx, ny, ring) of the model's grid for a cart interior of ``length_m`` × ``width_m``
+    at cell size ``cell_m``: nx × ny cells over the interior and a ring of ``ring`` ground
+    cells around it, wide enough for the cone of any heap the walls can hold (at most half
+    the narrower side times tan α above the rim) to fall below the rim within it, so the
+    overhang of a cone past the wall is all spilled. The arrays are (nx + 2·ring,
+    ny + 2·ring)."""
+    nx = max(1, round(length_m / cell_m))
+    ny = max(1, round(width_m / cell_m))
+    return nx, ny, math.ceil(0.5 * min(nx, ny)) + 2
+
+
 class GrainFillModel:
     """Grain piling in a cart on a square grid of cells.
 
@@ -162,12 +174,7 @@ class GrainFillModel:
         speed = math.hypot(vx, vy)
         self._stream_dir = (vx / speed, vy / speed) if speed > 0.0 else (0.0, 0.0)
 
-        self.nx = max(1, round(cart.length_m / d))
-        self.ny = max(1, round(cart.width_m / d))
-        # The ring of ground cells is wide enough for the cone of any heap the walls can
-        # hold (at most half the narrower side times tan α above the rim) to fall below
-        # the rim within it, so the overhang of a cone past the wall is all spilled.
-        k = math.ceil(0.5 * min(self.nx, self.ny)) + 2
+        self.nx, self.ny, k = grid_size(cart.length_m, cart.width_m, d)
         self._ring = k
         self._full_shape = (self.nx + 2 * k, self.ny + 2 * k)
         self._x0 = -(0.5 * self.nx + k) * d + 0.5 * d

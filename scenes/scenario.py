@@ -46,7 +46,7 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
-from scenes.fill_model import CELL_RANGE_M, GrainFillModel
+from scenes.fill_model import CELL_RANGE_M, GrainFillModel, grid_size
 from scenes.heightmap import Heightmap, load_heightmap_npz
 from scenes.operation import ControllerSpec, PerceptionSpec
 from scenes.specs import (
@@ -106,6 +106,10 @@ MIN_FILL_DT_S = 1e-3
 #: Most fill model steps of a scenario, duration_s / fill.dt_s (chosen: the default
 #: scenario takes 1,920; an unload's time series holds 48 bytes a step, 480 MB here).
 MAX_FILL_STEPS = 10_000_000
+#: Most cells of the fill model's grid, the cart's interior and its ground ring (chosen:
+#: one float64 array of 4 M cells is 32 MB and the model keeps a few; the finest cell,
+#: 5 mm, in the default 8.5 × 3.5 m cart needs 3.4 M, a 30 × 10 m cart at 5 mm 32 M).
+MAX_FILL_CELLS = 4_000_000
 #: Highest a heightmap's initial fill may stand above the rim, m (chosen: the highest
 #: heap the walls hold is half the narrower side times tan α above the rim, 0.74 m for
 #: corn in a 3.5 m wide cart; heights in millimetres land far above).
@@ -757,6 +761,18 @@ def _check_scenario(s: Scenario, merged: _Merged) -> None:
             f"duration_s / dt_s = {s.duration_s:g} s / {s.fill.dt_s:g} s = {steps:,.0f} fill "
             f"steps: at most {MAX_FILL_STEPS:,} (raise fill.dt_s or shorten duration_s)",
             ["duration_s"],
+        )
+    nx, ny, ring = grid_size(s.cart.length_m, s.cart.width_m, s.fill.cell_m)
+    cells = (nx + 2 * ring) * (ny + 2 * ring)
+    if cells > MAX_FILL_CELLS:
+        _fail_among(
+            merged,
+            "fill.cell_m",
+            s.fill.cell_m,
+            f"a {s.cart.length_m:g} × {s.cart.width_m:g} m cart at this cell size needs "
+            f"{cells:,} fill-model cells (with the ground ring): at most {MAX_FILL_CELLS:,} "
+            f"(raise fill.cell_m)",
+            ["cart.length_m", "cart.width_m"],
         )
     rim = s.cart.rim_z_m
     boot = s.combine.boot_height_m

@@ -14,6 +14,7 @@ from scenes.scenario import (
     FLOOR_TOLERANCE_M,
     HEAP_MARGIN_M,
     MAX_EXTENDS_CHAIN,
+    MAX_FILL_CELLS,
     MAX_FILL_STEPS,
     MAX_NESTING_DEPTH,
     MAX_SCENARIO_BYTES,
@@ -169,3 +170,20 @@ def test_crlf_files_load_as_their_lf_twins(tmp_path: Path) -> None:
     lf = load_scenario(write(tmp_path, "lf.yaml", text))
     crlf = load_scenario(write(tmp_path, "crlf.yaml", text.replace("\n", "\r\n")))
     assert (crlf.seed, crlf.description, crlf.cart) == (lf.seed, lf.description, lf.cart)
+
+
+def test_the_finest_cell_in_the_default_cart_loads_and_a_bigger_grid_is_refused(
+    tmp_path: Path,
+) -> None:
+    """5 mm cells in the default 8.5 × 3.5 m cart: 2404 × 1404 = 3,375,216 cells with the
+    ground ring, within the limit; the same cells in a 12 m cart pass it."""
+    from scenes.fill_model import GrainFillModel, grid_size
+
+    s = load_text(tmp_path, "fill: {cell_m: 0.005}\n")
+    nx, ny, ring = grid_size(s.cart.length_m, s.cart.width_m, s.fill.cell_m)
+    assert (nx + 2 * ring, ny + 2 * ring) == (2404, 1404)
+    assert (nx + 2 * ring) * (ny + 2 * ring) <= MAX_FILL_CELLS
+    model = GrainFillModel(s.cart, s.grain, cell_m=s.fill.cell_m)
+    assert (model.nx, model.ny) == (nx, ny)
+    with pytest.raises(ScenarioError, match=r"fill\.cell_m = 0\.005: a 12 × 3\.5 m .* 4,000,000"):
+        load_text(tmp_path, "fill: {cell_m: 0.005}\ncart: {length_m: 12.0}\n")
