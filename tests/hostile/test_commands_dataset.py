@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import shutil
 import stat
 import subprocess
@@ -21,18 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from bounded import TIMEOUT_S, child_env, run
 
 from grainsim.dataset_format import DATASET_ENTRIES, DATASET_FORMAT, LOCK_FILE
 from grainsim.dataset_writer import output_lock, plan_job, run_dataset
 from grainsim.datasets import load
 from scenes import load_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
-#: Address space the command may use (chosen: its imports fit, with one thread per
-#: numerical library).
-MEMORY_LIMIT_BYTES = 2 << 30
-#: Seconds a refused command may take (chosen: the imports take about 2 s).
-TIMEOUT_S = 60.0
 FRAMES = 2
 SCENARIO = """
 extends: default
@@ -49,30 +43,6 @@ cameras:
     baseline_m: 0.20
 lidars: []
 """
-
-
-def _limits() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
-
-
-def _env() -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.update(dict.fromkeys(("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"), "1"))
-    return env
-
-
-def run(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    """``python -m grainsim ARGS`` in ``cwd`` under the memory limit and the timeout."""
-    return subprocess.run(
-        [sys.executable, "-m", "grainsim", *args],
-        cwd=cwd,
-        env=_env(),
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        preexec_fn=_limits,
-        check=False,
-    )
 
 
 def tree(root: Path) -> dict[str, Any]:
@@ -288,7 +258,7 @@ def test_resume_while_a_real_run_writes_is_refused_and_the_run_finishes(tmp_path
     first = subprocess.Popen(
         [sys.executable, "-m", "grainsim", *dataset_args(frames=frames)],
         cwd=tmp_path,
-        env=_env(),
+        env=child_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -12,46 +12,20 @@ runs without ``--quiet``: a progress bar on stderr would show that work had star
 from __future__ import annotations
 
 import os
-import resource
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from bounded import run
 
 ROOT = Path(__file__).resolve().parents[2]
-#: Address space a command may use (chosen: the imports of every command fit, with one
-#: thread per numerical library; reading /dev/zero to the end does not).
-MEMORY_LIMIT_BYTES = 2 << 30
-#: Seconds a refused command may take (chosen: the imports take about 2 s).
-TIMEOUT_S = 60.0
 #: A directory that exists and that no process, root included, may create entries in.
 UNWRITABLE_DIR = Path("/proc/self")
 NEEDS_PROC = pytest.mark.skipif(
     not UNWRITABLE_DIR.is_dir() or os.access(UNWRITABLE_DIR, os.W_OK),
     reason="needs a Linux /proc/self that refuses new entries",
 )
-
-
-def _limits() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
-
-
-def run(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    """``python -m grainsim ARGS`` in ``cwd`` under the memory limit and the timeout."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.update(dict.fromkeys(("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"), "1"))
-    return subprocess.run(
-        [sys.executable, "-m", "grainsim", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        preexec_fn=_limits,
-        check=False,
-    )
 
 
 def tree(root: Path) -> dict[str, bytes | None]:

@@ -11,11 +11,8 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import stat
 import struct
-import subprocess
-import sys
 import zipfile
 import zlib
 from pathlib import Path
@@ -23,6 +20,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from bounded import run
 
 import grainsim.datasets
 from grainsim.dataset_writer import plan_job, run_dataset
@@ -30,12 +28,6 @@ from grainsim.predictions import MAX_HEIGHT_M, MAX_JSON_BYTES, MAX_NPZ_BYTES
 from ipm_eval import IPMOutput
 from scenes import load_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
-#: Address space the command may use (chosen: its imports fit, with one thread per
-#: numerical library; reading /dev/zero to the end or a declared 4 TB array does not).
-MEMORY_LIMIT_BYTES = 2 << 30
-#: Seconds a run may take (chosen: imports and six tiny frames take about 3 s).
-TIMEOUT_S = 60.0
 FRAMES = 6
 SCENARIO = """
 extends: default
@@ -53,26 +45,6 @@ cameras:
 lidars: []
 """
 HUGE = 1_000_000
-
-
-def _limits() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
-
-
-def run(cwd: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    """``python -m grainsim ARGS`` in ``cwd`` under the memory limit and the timeout."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    env.update(dict.fromkeys(("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"), "1"))
-    return subprocess.run(
-        [sys.executable, "-m", "grainsim", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-        preexec_fn=_limits,
-        check=False,
-    )
 
 
 def tree(root: Path) -> dict[str, Any]:
