@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,17 @@ def _floats(values: list) -> np.ndarray:
     return np.array([v if isinstance(v, float | int) else math.nan for v in values], dtype=float)
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Lay out, write (no software tag: the same bytes on every matplotlib build) and close
+    ``fig``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=80, metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
 def write_figures(out: Path, result: LoopResult) -> list[Path]:
     """Write ``profiles.png``, ``mae.png`` and ``positions.png`` into ``out``."""
     import matplotlib
@@ -25,7 +36,6 @@ def write_figures(out: Path, result: LoopResult) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    meta = {"Software": None}
     written = []
     t = _floats(result.series["t_s"])
 
@@ -50,11 +60,7 @@ def write_figures(out: Path, result: LoopResult) -> list[Path]:
         ax.set_ylabel("mean height across, m from rim")
         ax.legend(fontsize=7)
     fig.suptitle(f"{result.scenario} / {result.perception}: final profiles")
-    fig.tight_layout()
-    path = out / "profiles.png"
-    fig.savefig(path, dpi=80, metadata=meta)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, out / "profiles.png"))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for key, label in (
@@ -69,11 +75,7 @@ def write_figures(out: Path, result: LoopResult) -> list[Path]:
     ax.set_ylabel("Eq. 6.11 MAE, cm")
     ax.set_title(f"{result.scenario} / {result.perception}: MAE around the auger")
     ax.legend()
-    fig.tight_layout()
-    path = out / "mae.png"
-    fig.savefig(path, dpi=80, metadata=meta)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, out / "mae.png"))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for key, label in (
@@ -90,9 +92,5 @@ def write_figures(out: Path, result: LoopResult) -> list[Path]:
     ax.set_ylabel("boot x in the cart, m")
     ax.set_title(f"{result.scenario} / {result.perception}: auger position")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "positions.png"
-    fig.savefig(path, dpi=80, metadata=meta)
-    plt.close(fig)
-    written.append(path)
+    written.append(_save(fig, out / "positions.png"))
     return written
