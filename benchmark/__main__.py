@@ -61,6 +61,11 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "ms per stereo pair: rendering, image formation and lens effects",
     ),
     "dataset": ("benchmark.dataset", "dataset frames/s on 1 and 2 local workers and 2 Ray workers"),
+    "realism": (
+        "benchmark.realism",
+        "field world ablation on field_dust (cost per stereo pair, IPM MAE, coverage, "
+        "not_ready), cheap vs exact motion blur, dust sweep to the IPM's failure",
+    ),
 }
 
 #: The results file ``all`` rewrites by default.

@@ -12,6 +12,16 @@ Peer: the seed's fusion alone ran at about 15× real time in MATLAB (Table 6.2);
 ground-truth loop runs fusion's predictor, the controller and the plant. Targets:
 ``rtf_stereo_fusion_720p`` >= 1.0 on 2 cores, ``rtf_ground_truth`` >= 200.
 
+The field world: :data:`FIELD_PRESET` (``field_dust``: scenario A on rough ground, the
+cart swinging on its hitch, the auger shaking, the cheap motion blur, heavy rising dust)
+runs beside it in the same process, interleaved with the clean runs — stereo+fusion as
+often as the clean stereo run, ground truth as often as the clean ground truth. With its
+knobs off it is scenario A itself (checked before the runs), so the ratios are what
+realism costs: the field stereo run's wall time over the clean one's (target <=
+:data:`TARGET_FIELD_WALL_RATIO`) and the field ground-truth loop's speed over the clean one's
+(target >= :data:`TARGET_FIELD_GT_SPEED_RATIO`: it renders nothing, so the field's poses
+and plume must cost next to nothing).
+
 Peers, each the same run (the same result, :func:`ipm_eval.loop.closed_loop.run_loop`) over the
 first :data:`PEER_DURATION_S` s, in the same process, :data:`PEER_ROUNDS` interleaved
 rounds, the best (and the median) of each: the default, every pixel formed
@@ -50,6 +60,14 @@ PEERS: dict[str, tuple[bool, bool]] = {
 }
 TARGET_RTF_STEREO = 1.0
 TARGET_RTF_GROUND_TRUTH = 200.0
+#: The field world's preset: ``scenario_a`` with every realism knob on (terrain,
+#: articulation, vibration, the cheap motion blur, heavy rising dust); with them off it is
+#: ``scenario_a`` itself, the clean run above.
+FIELD_PRESET = "field_dust"
+#: Targets: the field run's wall time at most this times the clean run's (stereo+fusion),
+#: and the field ground-truth loop at least this times the clean one's speed.
+TARGET_FIELD_WALL_RATIO = 1.2
+TARGET_FIELD_GT_SPEED_RATIO = 0.9
 
 
 def run(quick: bool) -> dict[str, Any]:
@@ -60,15 +78,25 @@ def run(quick: bool) -> dict[str, Any]:
     cam = s.camera(s.perception.camera)
     assert (cam.width_px, cam.height_px) == (1280, 720)
     shot_noise = cam.imaging.noise.shot_noise if cam.imaging.noise.enabled else "off"
-    run_loop(dataclasses.replace(s, duration_s=1.0), "ground_truth")  # warm the compiled code
-    gt = [run_loop(s, "ground_truth").metrics for _ in range(1 if quick else GROUND_TRUTH_REPEATS)]
+    field = load_scenario(FIELD_PRESET)
+    _check_field_is_scenario_a_with_knobs(field, s)
+    for warm in (s, field):  # the compiled code, before any timed run
+        run_loop(dataclasses.replace(warm, duration_s=1.0), "ground_truth")
+    gt, field_gt = [], []
+    for _ in range(1 if quick else GROUND_TRUTH_REPEATS):  # interleaved: the same drift
+        gt.append(run_loop(s, "ground_truth").metrics)
+        field_gt.append(run_loop(field, "ground_truth").metrics)
     best_gt = max(gt, key=lambda m: m["realtime_factor"])
+    best_field_gt = max(field_gt, key=lambda m: m["realtime_factor"])
     duration = QUICK_STEREO_DURATION_S if quick else STEREO_DURATION_S
-    runs = [
-        run_loop(dataclasses.replace(s, duration_s=duration), "stereo+fusion").metrics
-        for _ in range(1 if quick else STEREO_REPEATS)
-    ]
+    runs, field_runs = [], []
+    for _ in range(1 if quick else STEREO_REPEATS):
+        runs.append(run_loop(dataclasses.replace(s, duration_s=duration), "stereo+fusion").metrics)
+        field_runs.append(
+            run_loop(dataclasses.replace(field, duration_s=duration), "stereo+fusion").metrics
+        )
     stereo = max(runs, key=lambda m: m["realtime_factor"])
+    field_stereo = max(field_runs, key=lambda m: m["realtime_factor"])
     ticks = round(duration * s.perception.rate_hz) + 1
     per_tick_ms = {k: 1000.0 * v / ticks for k, v in stereo["stage_wall_s"].items()}
     peer_s = dataclasses.replace(
@@ -83,6 +111,19 @@ def run(quick: bool) -> dict[str, Any]:
     gt_runs = [m["realtime_factor"] for m in gt]
     return {
         "scenario": SCENARIO,
+        "field_preset": FIELD_PRESET,
+        "rtf_field_stereo_fusion_720p": field_stereo["realtime_factor"],
+        "rtf_field_stereo_fusion_720p_runs": [m["realtime_factor"] for m in field_runs],
+        "rtf_field_ground_truth": best_field_gt["realtime_factor"],
+        "rtf_field_ground_truth_runs": [m["realtime_factor"] for m in field_gt],
+        "field_wall_ratio": field_stereo["wall_s"] / stereo["wall_s"],
+        "field_gt_speed_ratio": best_field_gt["realtime_factor"] / best_gt["realtime_factor"],
+        "field_stereo_ms_per_tick": {
+            k: 1000.0 * v / ticks for k, v in field_stereo["stage_wall_s"].items()
+        },
+        "field_mae_m": field_stereo["mae_m"],
+        "target_field_wall_ratio": TARGET_FIELD_WALL_RATIO,
+        "target_field_gt_speed_ratio": TARGET_FIELD_GT_SPEED_RATIO,
         "shot_noise": shot_noise,
         "rtf_stereo_fusion_720p": stereo["realtime_factor"],
         "rtf_ground_truth": best_gt["realtime_factor"],
@@ -120,6 +161,15 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"{SCENARIO}, ground_truth: real-time factor {figures['rtf_ground_truth']:.0f}, "
         f"median {figures['rtf_ground_truth_median']:.0f} "
         f"(target >= {TARGET_RTF_GROUND_TRUTH:g}; the seed's fusion alone: about 15 in MATLAB)",
+        f"{FIELD_PRESET} (the same scenario with every realism knob on), stereo+fusion: "
+        f"real-time factor {figures['rtf_field_stereo_fusion_720p']:.2f}; wall time "
+        f"{figures['field_wall_ratio']:.2f}x the clean run's (target <= "
+        f"{TARGET_FIELD_WALL_RATIO:g}: "
+        f"{_met(figures['field_wall_ratio'] <= TARGET_FIELD_WALL_RATIO)})",
+        f"{FIELD_PRESET}, ground_truth: real-time factor "
+        f"{figures['rtf_field_ground_truth']:.0f}, {figures['field_gt_speed_ratio']:.2f}x the "
+        f"clean run's speed (target >= {TARGET_FIELD_GT_SPEED_RATIO:g}: "
+        f"{_met(figures['field_gt_speed_ratio'] >= TARGET_FIELD_GT_SPEED_RATIO)})",
     ]
     for line in lines:
         reporter.line(line)
@@ -137,6 +187,20 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             f"{figures['rtf_ground_truth_median']:.0f}",
             str(len(figures["rtf_ground_truth_runs"])),
             f"{TARGET_RTF_GROUND_TRUTH:g}",
+        ],
+        [
+            f"{FIELD_PRESET}: stereo+fusion, 1280x720, velocity blur",
+            f"{figures['rtf_field_stereo_fusion_720p']:.2f}",
+            f"{statistics.median(figures['rtf_field_stereo_fusion_720p_runs']):.2f}",
+            str(len(figures["rtf_field_stereo_fusion_720p_runs"])),
+            f"wall <= {TARGET_FIELD_WALL_RATIO:g}x clean: {figures['field_wall_ratio']:.2f}x",
+        ],
+        [
+            f"{FIELD_PRESET}: ground_truth",
+            f"{figures['rtf_field_ground_truth']:.0f}",
+            f"{statistics.median(figures['rtf_field_ground_truth_runs']):.0f}",
+            str(len(figures["rtf_field_ground_truth_runs"])),
+            f">= {TARGET_FIELD_GT_SPEED_RATIO:g}x clean: {figures['field_gt_speed_ratio']:.2f}x",
         ],
     ]
     table = reporter.table(
@@ -176,6 +240,24 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
     reporter.write_results(args, "loop", table, note, peer_table)
     reporter.figures(figures)
     return 0
+
+
+def _check_field_is_scenario_a_with_knobs(field: Any, clean: Any) -> None:
+    """The field preset is the clean scenario plus the realism knobs and nothing else."""
+    from benchmark.realism import variants
+
+    off = variants(field)["clean"]
+    keep = ("name", "description", "source")
+    a = dataclasses.replace(off, **{k: getattr(clean, k) for k in keep})
+    if a != clean:
+        raise RuntimeError(
+            f"{FIELD_PRESET} with its realism knobs off differs from {SCENARIO}: the field "
+            "run would not be comparable with the clean one"
+        )
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "NOT met"
 
 
 def _factors(values: list[float]) -> str:

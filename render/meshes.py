@@ -28,6 +28,7 @@ name                label         what
 ``tractor.wheels``  TRACTOR       tyres
 ``grain_stream``    GRAIN_STREAM  octahedra along Eq. 3.2 from the boot to the impact point
 ``dust``            DUST          octahedra around the impact point (only with density > 0)
+``plume``           DUST          the rising dust's particles (only with ``rising_dust``)
 ==================  ============  ===============================================================
 
 A vehicle whose spec names a mesh file is one part named after the vehicle (``cart``,
@@ -39,7 +40,21 @@ tile slot (a, b) covers the world square whose corner is ((⌊x_c / P⌋ + a)·P
 in the world (textures anchored in world space do not slide) and shift by whole tiles as
 the combine drives on. The crop stands to the right of the strip the header cuts
 (y < y_c − header_width/2) and ahead of the header within the strip; the combine is taken
-to drive along +x.
+to drive along +x. On the plane z = 0 (``world.terrain`` None) a tile is one square of two
+triangles and a crop row one box.
+
+On terrain each tile is a regular grid of n × n square cells whose vertices lie on
+``terrain.height``, with unit normals from the terrain's exact gradient; n
+(:func:`ground_cells`) is the fewest cells whose bound on the mesh's height error
+(:func:`ground_error_bound_m`, from the terrain's curvature) meets
+:data:`GROUND_TOLERANCE_M`, at most :data:`GROUND_MAX_CELLS`. Neighbouring tiles share
+their edge vertices bit for bit. A crop row is then a closed solid of n segments along x:
+its bottom lies on the terrain at every corner of the row's strip, its top
+:data:`CROP_HEIGHT_M` above it. n depends on the terrain alone, so vertex counts stay
+fixed; the terrain is part of what a scene is built for (a scene of another terrain is
+built anew). A tile's arrays depend only on its world square and the terrain and are kept
+per process (:data:`TERRAIN_TILE_CACHE_SIZE` tiles), as are those of a crop tile by which
+of its rows stand, unless the header's front cuts one of them.
 
 Vehicles come from a mesh cache kept per process (:func:`mesh_cache_stats`): a vehicle's
 parts in its own frame, built and shaded (or read from the user's mesh file), are made once
@@ -52,7 +67,8 @@ drops the least recently used. Its arrays are read-only; a scene's parts get arr
 own (placed by pose, faces converted), which :func:`update_scene` and callers may write into.
 
 Culling (with ``cameras``): a part is built only if its axis-aligned world bounding box,
-enlarged by :data:`VIEW_MARGIN_M` (tiles: by one tile, for the window's shift), is not
+enlarged by :data:`VIEW_MARGIN_M` (tiles: by one tile, for the window's shift, and on
+terrain spanning the heights it can take there, :func:`terrain_range_m`), is not
 wholly outside the view frustum of at least one camera. The frustum is the intersection of
 five half-spaces (in front of the optical centre, and inside the four planes through the
 optical centre and the outer edges of the image); a box is outside when all eight of its
@@ -62,9 +78,10 @@ once at :func:`build_scene`; rebuild if the cameras move relative to the vehicle
 than the margin. ``cameras=None`` culls nothing; an empty sequence culls everything.
 
 The module is longer than the project's ~600 lines because the parts, their updaters,
-the culling boxes and the vehicle-mesh cache share one convention for a part (name,
-label, material, arrays it owns) that :func:`update_scene` relies on; the meshes of each
-vehicle are built in :mod:`render.vehicles` and the particles in :mod:`render.particles`.
+the culling boxes, the vehicle-mesh cache and the terrain's tiles share one convention for
+a part (name, label, material, arrays it owns) that :func:`update_scene` relies on; the
+meshes of each vehicle are built in :mod:`render.vehicles` and the particles in
+:mod:`render.particles`.
 """
 
 from __future__ import annotations
@@ -74,8 +91,9 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -85,6 +103,9 @@ from render.vehicles import LocalPart
 from scenes.constants import GRAVITY_MPS2
 from scenes.specs import MeshFileSpec
 from scenes.world import WorldState
+
+if TYPE_CHECKING:
+    from scenes.field import Terrain
 
 #: Crop row spacing, m: 30-inch rows, the usual US corn spacing (chosen).
 CROP_ROW_SPACING_M = 0.762
@@ -310,10 +331,19 @@ class _Rigid:
 
 
 class _Auger:
-    """The auger tube and its vertical spout. While the combine stands upright (its z axis
-    is the world's, so the spout stays vertical) the auger is built in the combine frame
-    and moved with it, rebuilt only when the pivot, the boot or the tube radius move in
-    that frame (to :data:`AUGER_REBUILD_M`); otherwise it is built in the world frame."""
+    """The auger tube and its spout. While the combine stands upright (its z axis is the
+    world's, so the spout stays vertical) the auger is built in the combine frame and moved
+    with it, rebuilt only when the pivot, the boot or the tube radius move in that frame
+    (to :data:`AUGER_REBUILD_M`); otherwise it is built in the world frame.
+
+    In the field world (a world whose motion carries a :class:`scenes.field.Field`) the
+    tube and its spout are one rigid body hung on the combine: built once in the combine
+    frame where it hangs still (the boot without the swing: the pour point; the spout
+    along the combine's z) and moved with the combine, and, while the auger shakes, turned
+    about the pivot by the smallest rotation that takes the still tube's axis to the shaken
+    one (the swing is rigid, so the tube keeps its length; the turn about its own axis
+    this leaves out is a product of the swing's angles, a fraction of a degree). It is
+    rebuilt only when the pivot moves or the tube's length or radius change."""
 
     def __init__(self) -> None:
         self._key: tuple[float, ...] | None = None
@@ -321,12 +351,19 @@ class _Auger:
         #: Faces of the last build (the same for every build: :func:`vehicles.shade`
         #: splits by topology and crease angles only).
         self.faces: np.ndarray | None = None
+        #: The field world's build: (pivot, unit axis, length, radius) in the combine frame.
+        self._rigid: tuple[np.ndarray, np.ndarray, float, float] | None = None
 
     def __call__(self, world: WorldState) -> Arrays:
         T = np.asarray(world.T_world_combine, dtype=np.float64)
         radius = float(world.combine.auger_tube_radius_m)
         pivot = np.asarray(world.auger_pivot_world_m, dtype=np.float64)
         boot = np.asarray(world.boot_world_m, dtype=np.float64)
+        if world.motion is not None and world.motion.field is not None:
+            # The still tube: the boot without the swing (where the grain pours).
+            Tk = np.asarray(world.T_world_cart, dtype=np.float64)
+            still = Tk[:3, :3] @ np.asarray(world.motion.pour_cart_m) + Tk[:3, 3]
+            return self._swung(T, pivot, still, boot, radius)
         if not np.array_equal(T[:3, 2], [0.0, 0.0, 1.0]):
             part = vehicles.auger_part(pivot, boot, radius)
             self.faces = part.faces
@@ -343,6 +380,42 @@ class _Auger:
             self._key, self._local, self.faces = key, (part.vertices, part.normals), part.faces
         vertices, normals = self._local
         return transform_points(T, vertices), _rotate(T, normals)
+
+    def _swung(
+        self, T: np.ndarray, pivot: np.ndarray, still: np.ndarray, boot: np.ndarray, radius: float
+    ) -> Arrays:
+        R, t = T[:3, :3], T[:3, 3]
+        pivot_local, still_local = (pivot - t) @ R, (still - t) @ R
+        arm = (boot - t) @ R - pivot_local
+        length = float(np.linalg.norm(arm))
+        built = self._rigid
+        if (
+            built is None
+            or self._local is None
+            or np.max(np.abs(built[0] - pivot_local)) > AUGER_REBUILD_M
+            or abs(built[2] - length) > AUGER_REBUILD_M
+            or built[3] != radius
+        ):
+            part = vehicles.auger_part(pivot_local, still_local, radius)
+            self._local, self.faces = (part.vertices, part.normals), part.faces
+            axis = still_local - pivot_local
+            self._rigid = built = (pivot_local.copy(), axis / np.linalg.norm(axis), length, radius)
+            self._key = None
+        vertices, normals = self._local
+        Q = _rotation_between(built[1], arm / length)
+        turned = (vertices - built[0]) @ Q.T + built[0]
+        return transform_points(T, turned), _rotate(T, normals @ Q.T)
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) the smallest rotation taking unit ``a`` to unit ``b`` (identity when equal)."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    s2 = float(v @ v)
+    if s2 < 1e-30:
+        return np.eye(3)
+    V = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + V + V @ V * ((1.0 - c) / s2)
 
 
 def _snap(world: WorldState) -> tuple[int, int]:
@@ -368,6 +441,181 @@ class _GroundTile:
 
 
 _GROUND_FACES = np.array([[0, 1, 2], [0, 2, 3]])
+
+
+# -- terrain ----------------------------------------------------------------------------------
+
+#: Largest height error allowed between the ground mesh and the terrain under it, m
+#: (chosen: about the range noise of the OS0 LiDAR preset, 1.5 cm in ``sensors/lidar.py``;
+#: it is a bound, the error of a typical field is a few times smaller).
+GROUND_TOLERANCE_M = 0.02
+#: Most cells along a side of a ground tile on terrain (chosen: 64 cells of 0.31 m keep the
+#: tile window below 520k ground triangles; only fields with correlation lengths of a few
+#: metres need more to meet :data:`GROUND_TOLERANCE_M`, and :func:`ground_error_bound_m`
+#: then says how far the mesh may stray).
+GROUND_MAX_CELLS = 64
+#: Entries the terrain tile cache keeps, least recently used dropped first (chosen: a
+#: window's ground tiles, crop grids and crop rows, at most 3 · 63, with room for those a
+#: window moving on by a tile brings in; an entry holds 10-80 kB at 14 cells a side and
+#: 0.1-0.35 MB at :data:`GROUND_MAX_CELLS`).
+TERRAIN_TILE_CACHE_SIZE = 256
+#: How far below its lower bound of the terrain the stream box's search aims each step, m
+#: (chosen: ends the search in a few steps; the box is padded by more than this anyway).
+_FALL_SLACK_M = 0.5
+#: Steps the stream box's search may take (chosen: far more than it needs; on the
+#: steepest and roughest terrain the bounds allow it took two, measured).
+_FALL_STEPS = 64
+
+
+def _terrain_key(terrain: Terrain | None) -> tuple[bytes, bytes, bytes, float] | None:
+    """The content of ``terrain`` as a hashable key (None for the plane z = 0)."""
+    if terrain is None:
+        return None
+    return (
+        np.asarray(terrain.kx, dtype=np.float64).tobytes(),
+        np.asarray(terrain.ky, dtype=np.float64).tobytes(),
+        np.asarray(terrain.phase, dtype=np.float64).tobytes(),
+        float(terrain.amp),
+    )
+
+
+def _modes(terrain: Terrain) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(kx, ky) of the cosines and the hillside's gradient (gx, gy): the layout of
+    :class:`scenes.field.Terrain`, whose last wave vector holds the hillside."""
+    kx = np.asarray(terrain.kx, dtype=np.float64)
+    ky = np.asarray(terrain.ky, dtype=np.float64)
+    return kx[:-1], ky[:-1], float(kx[-1]), float(ky[-1])
+
+
+def terrain_curvature_bound(terrain: Terrain) -> float:
+    """A bound on the terrain's curvature everywhere, 1/m: amp · Σ |k|² over the cosines,
+    which no second derivative along any direction (the spectral norm of the Hessian,
+    −amp · Σ cos(k·p + φ) k kᵀ; the hillside adds none) exceeds."""
+    kx, ky, _, _ = _modes(terrain)
+    return abs(float(terrain.amp)) * float(np.sum(kx * kx + ky * ky))
+
+
+def ground_error_bound_m(terrain: Terrain, cells: int) -> float:
+    """A bound on the height error of a ground tile of ``cells`` × ``cells`` square cells
+    on ``terrain``, m: M · d² / 4, d = TILE_M / cells, M = :func:`terrain_curvature_bound`.
+
+    Each cell is two right triangles with legs d; the mesh is the linear interpolant of
+    the exact heights at their corners. At a point p of a triangle with corners p_i and
+    barycentric weights λ_i, Taylor's theorem about p gives h(p_i) = h(p) + ∇h·(p_i − p)
+    + ½ (p_i − p)ᵀ H(ξ_i) (p_i − p), and Σ λ_i (p_i − p) = 0, so the interpolant differs
+    from h(p) by at most ½ M Σ λ_i |p_i − p|² = ½ M (Σ λ_i |p_i − c|² − |p − c|²) for any
+    c, at most ½ M R² with c the centre of the smallest circle around the triangle,
+    R = d / √2 (half its hypotenuse).
+    """
+    if int(cells) != cells or cells < 1:
+        raise ValueError(f"cells must be a whole number >= 1, got {cells!r}")
+    d = TILE_M / int(cells)
+    return 0.25 * terrain_curvature_bound(terrain) * d * d
+
+
+def ground_cells(terrain: Terrain) -> int:
+    """Cells along each side of a ground tile on ``terrain``: the fewest whose
+    :func:`ground_error_bound_m` is within :data:`GROUND_TOLERANCE_M` (1 for a plane), at
+    most :data:`GROUND_MAX_CELLS`."""
+    m = terrain_curvature_bound(terrain)
+    cells = max(1, math.ceil(0.5 * TILE_M * math.sqrt(m / GROUND_TOLERANCE_M)))
+    # The square root may round the count one short of the bound.
+    while cells < GROUND_MAX_CELLS and ground_error_bound_m(terrain, cells) > GROUND_TOLERANCE_M:
+        cells += 1
+    return min(cells, GROUND_MAX_CELLS)
+
+
+def terrain_range_m(
+    terrain: Terrain, lo_xy: Sequence[float] | np.ndarray, hi_xy: Sequence[float] | np.ndarray
+) -> tuple[float, float]:
+    """(lowest, highest) bound of the terrain's height over the world rectangle from
+    ``lo_xy`` to ``hi_xy`` (x, y) m: the hillside at the rectangle's corners, less and
+    more the cosines' largest sum amp · n."""
+    _, _, gx, gy = _modes(terrain)
+    n = len(terrain.kx) - 1
+    x = np.array([lo_xy[0], hi_xy[0]], dtype=np.float64)
+    y = np.array([lo_xy[1], hi_xy[1]], dtype=np.float64)
+    plane = gx * x[:, None] + gy * y[None, :]
+    relief = abs(float(terrain.amp)) * n
+    return float(plane.min()) - relief, float(plane.max()) + relief
+
+
+def _unit_normals(gradient: np.ndarray) -> np.ndarray:
+    """(..., 3) unit normals (−∂h/∂x, −∂h/∂y, 1) / |·| of (..., 2) gradients."""
+    g = np.asarray(gradient, dtype=np.float64)
+    n = np.concatenate([-g, np.ones((*g.shape[:-1], 1))], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _tile_edges(index: int, cells: int) -> np.ndarray:
+    """(cells + 1,) world coordinates of the cell edges of tile ``index`` along one axis:
+    the first and last are the tile's edges exactly as :func:`_tile_origin` places them,
+    so neighbouring tiles share their edge vertices bit for bit."""
+    return (index * cells + np.arange(cells + 1)) / cells * TILE_M
+
+
+class _TileCache:
+    """Arrays of terrain tiles by key, least recently used dropped first. The stored
+    arrays are read-only; callers copy them into the scene's parts."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._entries: OrderedDict[Hashable, tuple[np.ndarray, ...]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(
+        self, key: Hashable, build: Callable[[], tuple[np.ndarray, ...]]
+    ) -> tuple[np.ndarray, ...]:
+        """The arrays stored under ``key``, made by ``build`` when missing."""
+        with self._lock:
+            arrays = self._entries.get(key)
+            if arrays is not None:
+                self._entries.move_to_end(key)
+                return arrays
+        arrays = tuple(_read_only(a) for a in build())
+        with self._lock:
+            self._entries[key] = arrays
+            self._entries.move_to_end(key)
+            while len(self._entries) > self.capacity:
+                self._entries.popitem(last=False)
+        return arrays
+
+    def clear(self) -> None:
+        with self._lock:
+            self._entries.clear()
+
+
+_TILE_CACHE = _TileCache(TERRAIN_TILE_CACHE_SIZE)
+
+
+def terrain_ground_tile(terrain: Terrain, i: int, j: int, cells: int) -> Arrays:
+    """The ground of world tile (i, j) (the square with corner (i·TILE_M, j·TILE_M)) on
+    ``terrain``: (cells + 1)² vertices, vertex (p, q) at index p·(cells + 1) + q on the
+    regular grid of the tile with z = ``terrain.height`` there, and unit normals from the
+    terrain's exact gradient, (n, 3) float64 (faces: ``vehicles.grid_faces``)."""
+
+    def build() -> tuple[np.ndarray, ...]:
+        X, Y = np.meshgrid(_tile_edges(i, cells), _tile_edges(j, cells), indexing="ij")
+        Z = terrain.height(X, Y)
+        normals = _unit_normals(terrain.gradient(X, Y))
+        return np.stack([X, Y, Z], axis=-1).reshape(-1, 3), normals.reshape(-1, 3)
+
+    vertices, normals = _TILE_CACHE.get((_terrain_key(terrain), "ground", cells, i, j), build)
+    return vertices, normals
+
+
+@dataclass(frozen=True)
+class _TerrainGroundTile:
+    """Slot (a, b) of the tile window as :func:`terrain_ground_tile` (``cells`` a side)."""
+
+    a: int
+    b: int
+    cells: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        assert world.terrain is not None  # the scene's specs hold the terrain
+        si, sj = _snap(world)
+        return terrain_ground_tile(world.terrain, si + self.a, sj + self.b, self.cells)
 
 
 def _harvest_edges(world: WorldState) -> tuple[float, float, float]:
@@ -447,6 +695,189 @@ class _CropTile:
         return boxes(lo, hi)
 
 
+def _row_faces(segments: int) -> np.ndarray:
+    """(8·segments + 4, 3) faces of one crop row on terrain (:func:`_crop_rows`' vertex
+    layout), counter-clockwise seen from outside."""
+    n = segments
+    s = np.arange(n)
+    top, bottom, side_a, side_b = (k * 2 * (n + 1) for k in range(4))
+    start, end = 8 * (n + 1), 8 * (n + 1) + 4
+
+    def quads(base: int) -> np.ndarray:
+        """Two triangles per segment of a strip whose corner (s, c) is at base + 2·s + c,
+        counter-clockwise seen from +z (top) or −y (the side at y_a)."""
+        p00, p10 = base + 2 * s, base + 2 * (s + 1)
+        p11, p01 = p10 + 1, p00 + 1
+        return np.concatenate([np.stack([p00, p10, p11], 1), np.stack([p00, p11, p01], 1)])
+
+    up, down = quads(top), quads(bottom)[:, [0, 2, 1]]
+    a, b = quads(side_a), quads(side_b)[:, [0, 2, 1]]
+    caps = np.array(
+        [
+            [start, start + 2, start + 1],
+            [start, start + 3, start + 2],
+            [end, end + 1, end + 2],
+            [end, end + 2, end + 3],
+        ]
+    )
+    return np.concatenate([up, down, a, b, caps]).astype(np.int64)
+
+
+def crop_faces(rows: int, segments: int) -> np.ndarray:
+    """(rows · (8·segments + 4), 3) int64 faces of ``rows`` crop rows on terrain of
+    ``segments`` segments each (:func:`_crop_rows`)."""
+    per_row = 8 * (segments + 1) + 8
+    return (per_row * np.arange(rows)[:, None, None] + _row_faces(segments)[None]).reshape(-1, 3)
+
+
+def _crop_rows(u: np.ndarray, y: np.ndarray, z: np.ndarray, normals: np.ndarray) -> Arrays:
+    """Vertices and normals of crop rows standing on terrain, each a closed solid of
+    vertical walls :data:`CROP_HEIGHT_M` high over a strip of the ground.
+
+    ``u`` (R, n + 1): x of the strip's cross-sections; ``y`` (R, 2): its two long sides;
+    ``z`` (R, 2, n + 1): the ground height under each corner; ``normals`` (R, 2, n + 1, 3):
+    the ground's unit normal there. Per row, 8·(n + 1) + 8 vertices: the top (corner
+    (s, side) at 2·s + side), the bottom, the two long walls (corner (s, level) at
+    2·s + level, level 1 on top), the start and the end cap (four corners each: side 0 and
+    side 1 on the ground, then side 1 and side 0 on top). The top and the bottom follow
+    the ground (their normals are its normals, the bottom's turned down); walls and caps
+    are vertical, flat shaded."""
+    rows, n1 = u.shape
+    top = z + CROP_HEIGHT_M
+    ys = np.broadcast_to(y[:, :, None], z.shape)
+    us = np.broadcast_to(u[:, None, :], z.shape)
+
+    def corners(x: np.ndarray, yy: np.ndarray, zz: np.ndarray) -> np.ndarray:
+        return np.stack([x, yy, zz], axis=-1)
+
+    # Corners indexed (row, s, side) on the top and on the ground.
+    upper = corners(us, ys, top).transpose(0, 2, 1, 3)
+    lower = corners(us, ys, z).transpose(0, 2, 1, 3)
+    wall = [np.stack([lower[:, :, side], upper[:, :, side]], axis=2) for side in (0, 1)]
+    ends = [
+        np.stack([lower[:, s, 0], lower[:, s, 1], upper[:, s, 1], upper[:, s, 0]], 1)
+        for s in (0, n1 - 1)
+    ]
+    vertices = np.concatenate(
+        [
+            upper.reshape(rows, -1, 3),
+            lower.reshape(rows, -1, 3),
+            wall[0].reshape(rows, -1, 3),
+            wall[1].reshape(rows, -1, 3),
+            ends[0],
+            ends[1],
+        ],
+        axis=1,
+    )
+    up = normals.transpose(0, 2, 1, 3).reshape(rows, -1, 3)
+
+    def flat(direction: tuple[float, float, float], count: int) -> np.ndarray:
+        return np.broadcast_to(np.array(direction), (rows, count, 3))
+
+    walls = 2 * n1
+    normal = np.concatenate(
+        [
+            up,
+            -up,
+            flat((0.0, -1.0, 0.0), walls),
+            flat((0.0, 1.0, 0.0), walls),
+            flat((-1.0, 0.0, 0.0), 4),
+            flat((1.0, 0.0, 0.0), 4),
+        ],
+        axis=1,
+    )
+    return vertices.reshape(-1, 3), normal.reshape(-1, 3)
+
+
+def terrain_crop_grid(terrain: Terrain, i: int, j: int, cells: int) -> tuple[np.ndarray, ...]:
+    """The ground under the crop rows of world tile (i, j) on ``terrain``: heights
+    (rows, 2, cells + 1) and unit normals (rows, 2, cells + 1, 3) at the cell edges along x
+    (as the ground tile's) on both long sides of every row."""
+
+    def build() -> tuple[np.ndarray, ...]:
+        xs = _tile_edges(i, cells)
+        y = _crop_sides(j * TILE_M)
+        X = np.broadcast_to(xs[None, None, :], (*y.shape, cells + 1))
+        Y = np.broadcast_to(y[:, :, None], X.shape)
+        return terrain.height(X, Y), _unit_normals(terrain.gradient(X, Y))
+
+    return _TILE_CACHE.get((_terrain_key(terrain), "crop", cells, i, j), build)
+
+
+def _crop_lanes(y0: float) -> np.ndarray:
+    """(rows,) y of the crop rows' centre lines of a tile whose edge is at ``y0``, m."""
+    return y0 + CROP_ROW_SPACING_M * (np.arange(CROP_ROWS_PER_TILE) + 0.5)
+
+
+def _crop_sides(y0: float) -> np.ndarray:
+    """(rows, 2) y of both long sides of the crop rows of a tile whose edge is at ``y0``."""
+    lanes = _crop_lanes(y0)
+    half = 0.5 * CROP_ROW_WIDTH_M
+    return np.stack([lanes - half, lanes + half], axis=1)
+
+
+@dataclass(frozen=True)
+class _TerrainCropTile:
+    """The rows of one tile on terrain, clipped to the standing crop as :class:`_CropTile`
+    clips them: each row a solid of ``cells`` segments (the ground tile's cells along x)
+    whose bottom lies on the terrain at every corner and whose top is :data:`CROP_HEIGHT_M`
+    above it; a segment before the row's start collapses onto it, and a row with no crop
+    onto one point of the ground."""
+
+    a: int
+    b: int
+    cells: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        terrain = world.terrain
+        assert terrain is not None  # the scene's specs hold the terrain
+        si, sj = _snap(world)
+        i, j = si + self.a, sj + self.b
+        x0, y0 = _tile_origin(world, self.a, self.b)
+        x1 = x0 + TILE_M
+        y_right, y_left, x_front = _harvest_edges(world)
+        lanes = _crop_lanes(y0)
+        lo_x = np.where(lanes < y_right, x0, np.where(lanes < y_left, max(x0, x_front), x1))
+        cut = (lo_x > x0) & (lo_x < x1)
+        empty = lo_x >= x1
+        if not cut.any():
+            # Only which rows stand changes such a tile: kept by that, in float32 (what a
+            # part holds), and copied out (a part owns its arrays).
+            key = (_terrain_key(terrain), "crop rows", self.cells, i, j, empty.tobytes())
+            kept = _TILE_CACHE.get(
+                key,
+                lambda: tuple(a.astype(np.float32) for a in self._rows(terrain, i, j, lo_x)),
+            )
+            return np.array(kept[0]), np.array(kept[1])
+        return self._rows(terrain, i, j, lo_x)
+
+    def _rows(self, terrain: Terrain, i: int, j: int, lo_x: np.ndarray) -> Arrays:
+        """The rows of world tile (i, j) standing from ``lo_x`` (rows,) to its far edge."""
+        heights, normals = terrain_crop_grid(terrain, i, j, self.cells)
+        xs = _tile_edges(i, self.cells)
+        x0 = float(xs[0])
+        x1 = x0 + TILE_M  # as the caller's lo_x has it (xs[-1] may differ in the last bit)
+        y = _crop_sides(j * TILE_M)
+        u = np.maximum(xs[None, :], lo_x[:, None])
+        z, nrm = heights, normals
+        cut = (lo_x > x0) & (lo_x < x1)
+        if cut.any():
+            z, nrm = np.array(heights), np.array(normals)
+            x_cut = np.broadcast_to(lo_x[cut][:, None], (int(cut.sum()), 2))
+            z_cut = terrain.height(x_cut, y[cut])
+            n_cut = _unit_normals(terrain.gradient(x_cut, y[cut]))
+            before = (xs[None, :] < lo_x[cut][:, None])[:, None, :]
+            z[cut] = np.where(before, z_cut[:, :, None], z[cut])
+            nrm[cut] = np.where(before[..., None], n_cut[:, :, None, :], nrm[cut])
+        vertices, normal = _crop_rows(u, y, z, nrm)
+        empty = lo_x >= x1
+        if empty.any():
+            per_row = vertices.reshape(CROP_ROWS_PER_TILE, -1, 3)
+            point = np.stack([np.full(int(empty.sum()), x0), y[empty, 0], z[empty, 0, 0]], 1)
+            per_row[empty] = point[:, None, :]
+        return vertices, normal
+
+
 def _crop_slot_possible(world: WorldState, a: int, b: int) -> bool:
     """Whether slot (a, b) can hold crop for any position of the combine within its tile."""
     y_right, y_left, x_front = _harvest_edges(world)
@@ -524,6 +955,16 @@ class _Dust:
         )
 
 
+@dataclass(frozen=True)
+class _Plume:
+    """The rising dust's particles (:func:`render.particles.plume_octahedra`)."""
+
+    capacity: int
+
+    def __call__(self, world: WorldState) -> Arrays:
+        return particles.plume_octahedra(world, self.capacity)
+
+
 # -- the scene --------------------------------------------------------------------------------
 
 
@@ -538,7 +979,15 @@ class MeshScene(SceneGeometry):
 
 
 def _specs(world: WorldState) -> tuple[object, ...]:
-    return (world.cart, world.combine, world.tractor, world.dust, world.seed)
+    return (
+        world.cart,
+        world.combine,
+        world.tractor,
+        world.dust,
+        world.seed,
+        _terrain_key(world.terrain),
+        world.plume is not None,
+    )
 
 
 def _vehicle_parts(world: WorldState, base_dir: Path | None) -> list[tuple[str, LocalPart]]:
@@ -609,20 +1058,31 @@ def build_scene(
         scene.parts.append(MeshPart(name, label, material, vertices, faces, normals))
         scene.updaters[name] = updater
 
+    terrain = world.terrain
+
     def tile_box(a: int, b: int, height: float) -> np.ndarray:
         x0, y0 = _tile_origin(world, a, b)
-        return np.array(
-            [[x0 - TILE_M, y0 - TILE_M, 0.0], [x0 + 2 * TILE_M, y0 + 2 * TILE_M, height]]
-        )
+        lo_xy, hi_xy = (x0 - TILE_M, y0 - TILE_M), (x0 + 2 * TILE_M, y0 + 2 * TILE_M)
+        z_lo, z_hi = (0.0, 0.0) if terrain is None else terrain_range_m(terrain, lo_xy, hi_xy)
+        return np.array([[*lo_xy, z_lo], [*hi_xy, z_hi + height]])
 
     slots = [(a, b) for a in TILE_SLOTS_X for b in TILE_SLOTS_Y]
+    crop_slots = [(a, b) for a, b in slots if _crop_slot_possible(world, a, b)]
+    ground: Callable[[int, int], Any] = _GroundTile
+    crop: Callable[[int, int], Any] = _CropTile
+    ground_faces, crop_faces_ = _GROUND_FACES, box_faces(CROP_ROWS_PER_TILE)
+    if terrain is not None:
+        cells = ground_cells(terrain)
+        ground = partial(_TerrainGroundTile, cells=cells)
+        crop = partial(_TerrainCropTile, cells=cells)
+        ground_faces = vehicles.grid_faces(cells + 1, cells + 1)
+        crop_faces_ = crop_faces(CROP_ROWS_PER_TILE, cells)
     for k, (a, b) in enumerate(slots):
         if wanted(tile_box(a, b, 0.0)):
-            add(f"ground.{k}", Label.GROUND, "stubble", _GROUND_FACES, _GroundTile(a, b))
-    crop_slots = [(a, b) for a, b in slots if _crop_slot_possible(world, a, b)]
+            add(f"ground.{k}", Label.GROUND, "stubble", ground_faces, ground(a, b))
     for k, (a, b) in enumerate(crop_slots):
         if wanted(tile_box(a, b, CROP_HEIGHT_M)):
-            add(f"crop.{k}", Label.CROP, "crop", box_faces(CROP_ROWS_PER_TILE), _CropTile(a, b))
+            add(f"crop.{k}", Label.CROP, "crop", crop_faces_, crop(a, b))
 
     # Draw order: field, cart parts, grain, combine parts, auger, tractor parts, particles.
     vehicle_parts = _vehicle_parts(world, base_dir)
@@ -668,20 +1128,61 @@ def _add_auger(world: WorldState, wanted: Any, add: Any) -> None:
 
 def _stream_box(world: WorldState) -> np.ndarray:
     """World box of every stream the boot can pour: Eq. 3.2 from the boot down to the
-    ground, widened by the stream radius and the particle size."""
+    ground, widened by the stream radius and the particle size. On terrain the path is
+    followed down to the cart frame's ground (z = −floor_height_m, where the stream ends
+    beside the cart) and on until it lies below the terrain (:func:`_below_terrain_s`)."""
     boot = particles.boot_cart_m(world)
     vz = float(np.asarray(world.exit_velocity_cart_mps, dtype=np.float64)[2])
     T = np.asarray(world.T_world_cart, dtype=np.float64)
-    drop = max(0.0, float(world.boot_world_m[2]))  # to the ground, world z = 0
     g = GRAVITY_MPS2
+    if world.terrain is None:
+        drop = max(0.0, float(world.boot_world_m[2]))  # to the ground, world z = 0
+    else:
+        drop = max(0.0, float(boot[2]) + world.cart.floor_height_m)
     t_ground = (vz + math.sqrt(vz * vz + 2.0 * g * drop)) / g if drop > 0.0 else 0.0
+    if world.terrain is not None:
+        t_ground = _below_terrain_s(world, world.terrain, t_ground)
     path = particles.trajectory_cart_m(world, np.linspace(0.0, t_ground, 33))
     pad = particles.STREAM_RADIUS_M + particles.STREAM_PARTICLE_SIZE_M
     return _box_of(transform_points(T, np.vstack([path, boot])), pad + VIEW_MARGIN_M)
 
 
+def _below_terrain_s(world: WorldState, terrain: Terrain, t_s: float) -> float:
+    """A time, no earlier than ``t_s``, at which the stream's path (Eq. 3.2 in the cart
+    frame, mapped into the world) lies below every height the terrain can take within the
+    (x, y) box of the path so far (:func:`terrain_range_m`): each step aims
+    :data:`_FALL_SLACK_M` below that bound, where the world height of the path, a
+    parabola in t, reaches it."""
+    T = np.asarray(world.T_world_cart, dtype=np.float64)
+    up = T[2, :3]
+    boot = particles.boot_cart_m(world)
+    v = np.asarray(world.exit_velocity_cart_mps, dtype=np.float64)
+    z0, rate, fall = float(up @ boot + T[2, 3]), float(up @ v), 0.5 * GRAVITY_MPS2 * float(up[2])
+    if fall <= 0.0:
+        raise ValueError(
+            f"the cart's z axis points {up.tolist()} in the world: a cart on its side or "
+            "upside down has no ground below its stream"
+        )
+    t = max(t_s, 0.0)
+    for _ in range(_FALL_STEPS):
+        path = transform_points(T, particles.trajectory_cart_m(world, np.linspace(0.0, t, 33)))
+        lowest, _ = terrain_range_m(terrain, path[:, :2].min(axis=0), path[:, :2].max(axis=0))
+        if path[-1, 2] <= lowest:
+            return t
+        # The later root of z0 + rate·t − fall·t² = lowest − slack (the path is above it now).
+        depth = z0 - (lowest - _FALL_SLACK_M)
+        t = (rate + math.sqrt(max(rate * rate + 4.0 * fall * depth, 0.0))) / (2.0 * fall)
+    raise RuntimeError(
+        f"the stream box found no time at which the stream lies below the terrain in "
+        f"{_FALL_STEPS} steps"
+    )
+
+
 def _dust_box(world: WorldState) -> np.ndarray:
-    """World box of the dust cloud wherever the stream lands in or next to the cart."""
+    """World box of the dust cloud wherever the stream lands in or next to the cart. It
+    holds the impact point and the cart-frame box down to the cart's ground (where
+    :func:`particles.surface_height_m` lands a stream beside the cart), both placed by
+    ``T_world_cart``, so it stays conservative on terrain, where the cart tilts."""
     cart = world.cart
     r = world.dust.cloud_radius_m
     corners = _box_corners(
@@ -702,6 +1203,10 @@ def _add_particles(world: WorldState, wanted: Any, add: Any) -> None:
     capacity = particles.dust_capacity(world)
     if capacity > 0 and wanted(_dust_box(world)):
         add("dust", Label.DUST, "dust", particles.octahedra_faces(capacity), _Dust(capacity))
+    capacity = particles.plume_capacity(world)
+    box = particles.plume_box(world)
+    if capacity > 0 and box is not None and wanted(box):
+        add("plume", Label.DUST, "dust", particles.octahedra_faces(capacity), _Plume(capacity))
 
 
 def update_scene(scene: SceneGeometry, world: WorldState) -> None:
@@ -711,8 +1216,8 @@ def update_scene(scene: SceneGeometry, world: WorldState) -> None:
     face counts never change (unused particles collapse onto the boot).
 
     Raises TypeError for a scene not made by :func:`build_scene` and ValueError when
-    ``world`` has other vehicle, dust or seed settings, or another grain grid shape
-    (rebuild the scene then).
+    ``world`` has other vehicle, dust, seed or terrain settings, or another grain grid
+    shape (rebuild the scene then).
     """
     if not isinstance(scene, MeshScene):
         raise TypeError(
@@ -720,8 +1225,8 @@ def update_scene(scene: SceneGeometry, world: WorldState) -> None:
         )
     if _specs(world) != scene.specs:
         raise ValueError(
-            "update_scene: world has other cart/combine/tractor/dust/seed settings than the "
-            "scene was built for; build a new scene with build_scene"
+            "update_scene: world has other cart/combine/tractor/dust/seed/terrain settings "
+            "than the scene was built for; build a new scene with build_scene"
         )
     if world.grain.shape != scene.grain_shape:
         raise ValueError(

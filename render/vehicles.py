@@ -24,6 +24,14 @@ import trimesh
 from numpy.typing import ArrayLike
 
 from render.geometry import Label
+from scenes.running_gear import (
+    MIN_WALL_M,
+    RIM_LIP_OUT_M,
+    cart_hitch_eye,
+    cart_wheel_centres,
+    combine_wheels,
+    tractor_wheels,
+)
 from scenes.specs import CartSpec, CombineSpec, MeshFileSpec, TractorSpec
 
 #: Radius of the boot's downward spout, m (chosen: wider than the tube so it hides its end).
@@ -37,19 +45,13 @@ ROUND_SECTIONS = 32
 #: Edges sharper than this get split normals (hard edges), deg (chosen).
 CREASE_DEG = 40.0
 
-#: The cart's rim lip sticks out this far beyond the outer wall, m, and is this tall (chosen).
-RIM_LIP_OUT_M = 0.05
+#: The cart's rim lip is this tall, m (chosen; how far it sticks out is
+#: ``scenes.running_gear.RIM_LIP_OUT_M``).
 RIM_LIP_HEIGHT_M = 0.08
-#: Walls thinner than this are drawn this thick so the cart stays a closed solid, m (chosen).
-MIN_WALL_M = 0.01
 #: The cart body's flat underside lies this far below the lowest floor point, m (chosen).
 CART_BODY_BELOW_FLOOR_M = 0.15
 #: Target spacing of the floor grid between the floor's slope breaks, m (chosen).
 FLOOR_GRID_M = 0.25
-#: Clearance between the outer wall and the (outboard) cart wheels, m (chosen).
-CART_WHEEL_GAP_M = 0.05
-#: Height of the hitch eye (tractor drawbar) above the ground, m (chosen).
-HITCH_EYE_HEIGHT_M = 0.55
 #: Tarp bows rise this far above the rim at mid-span; their square tube is this wide, m
 #: (chosen).
 TARP_BOW_RISE_M = 0.45
@@ -278,15 +280,6 @@ def grid_faces(nx: int, ny: int) -> np.ndarray:
     return tri.reshape(-1, 3).astype(np.int64)
 
 
-def cart_wheel_centres(cart: CartSpec) -> np.ndarray:
-    """(2, 3) float64 cart-frame centres of the two outboard wheels, m (one axle line at
-    the centre, tyres touching the ground at z = −floor_height_m)."""
-    wall = max(cart.wall_thickness_m, MIN_WALL_M)
-    y = 0.5 * cart.width_m + wall + RIM_LIP_OUT_M + CART_WHEEL_GAP_M + 0.5 * cart.wheel_width_m
-    z = -cart.floor_height_m + 0.5 * cart.wheel_diameter_m
-    return np.array([[0.0, -y, z], [0.0, y, z]])
-
-
 def cart_parts(cart: CartSpec) -> list[LocalPart]:
     """All built-in cart parts, cart frame: ``cart`` (body), ``cart.wheels``, ``cart.frame``
     (axle and hitch tongue) and, with ``tarp_bows`` > 0, ``cart.tarp_bows``."""
@@ -311,7 +304,7 @@ def cart_parts(cart: CartSpec) -> list[LocalPart]:
     if cart.hitch_length_m > 0.0:
         front = 0.5 * cart.length_m + wall
         p0 = np.array([front - 0.3, 0.0, -CART_BODY_BELOW_FLOOR_M + 0.1])
-        p1 = np.array([front + cart.hitch_length_m, 0.0, HITCH_EYE_HEIGHT_M - cart.floor_height_m])
+        p1 = cart_hitch_eye(cart)
         frame.append(beam(p0, p1, 0.2, 0.2))
     parts.append(_part("cart.frame", Label.CART, "metal", frame))
     if cart.tarp_bows > 0:
@@ -363,15 +356,7 @@ def combine_parts(combine: CombineSpec) -> list[LocalPart]:
     hw = 0.5 * combine.header_width_m
     z0, z1 = COMBINE_HEADER_Z_M
     header = [box((x0, -hw, z0), (x0 + COMBINE_HEADER_DEPTH_M, hw, z1))]
-    d_front, w_front = 0.48 * H, 0.8
-    d_rear, w_rear = 0.3 * H, 0.55
-    wheels = [
-        wheel((0.0, s * (0.5 * W - 0.5 * w_front), 0.5 * d_front), d_front, w_front)
-        for s in (-1.0, 1.0)
-    ] + [
-        wheel((-0.62 * L, s * (0.5 * W - 0.5 * w_rear), 0.5 * d_rear), d_rear, w_rear)
-        for s in (-1.0, 1.0)
-    ]
+    wheels = [wheel(c, d, w) for c, d, w in combine_wheels(combine)]
     return [
         _part("combine", Label.COMBINE, "combine_paint", body),
         _part("combine.cab", Label.COMBINE, "glass", cab),
@@ -423,15 +408,7 @@ def tractor_parts(tractor: TractorSpec) -> list[LocalPart]:
         box((-1.3, -0.1, 0.45), (-0.6, 0.1, 0.65)),
     ]
     cab = [box((-0.85, -0.33 * W, 1.35), (0.85, 0.33 * W, H))]
-    d_rear, w_rear = 0.6 * H, 0.65
-    d_front, w_front = 0.42 * H, 0.5
-    wheels = [
-        wheel((0.0, s * (0.5 * W - 0.5 * w_rear), 0.5 * d_rear), d_rear, w_rear)
-        for s in (-1.0, 1.0)
-    ] + [
-        wheel((0.5 * L, s * (0.5 * W - 0.6 * w_front), 0.5 * d_front), d_front, w_front)
-        for s in (-1.0, 1.0)
-    ]
+    wheels = [wheel(c, d, w) for c, d, w in tractor_wheels(tractor)]
     return [
         _part("tractor", Label.TRACTOR, "tractor_paint", body),
         _part("tractor.cab", Label.TRACTOR, "glass", cab),

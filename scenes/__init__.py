@@ -1,5 +1,6 @@
 """The world and how it moves: specs, scenarios, the grain fill model, Machine Sync."""
 
+from scenes.field import ArticulationSpec, TerrainSpec, VibrationMode, VibrationSpec
 from scenes.fill_model import GrainFillModel, PourResult
 from scenes.gnss import (
     AntennaState,
@@ -23,6 +24,7 @@ from scenes.machine_sync import (
     step_response,
 )
 from scenes.operation import PERCEPTION_SOURCES, ControllerSpec, PerceptionSpec
+from scenes.plume import RisingDustSpec
 from scenes.scenario import (
     FillSettings,
     InitialFill,
@@ -40,8 +42,10 @@ from scenes.world import (
     LightingSpec,
     MountSpec,
     Timeline,
+    WorldMotion,
     WorldState,
     compose_world,
+    world_after,
 )
 
 __all__ = [
@@ -50,6 +54,7 @@ __all__ = [
     "PLANT_COEFFICIENTS",
     "PLANT_NAMES",
     "AntennaState",
+    "ArticulationSpec",
     "AugerPath",
     "CameraSpec",
     "CartSpec",
@@ -79,11 +84,16 @@ __all__ = [
     "PerceptionSpec",
     "PourResult",
     "RainSpec",
+    "RisingDustSpec",
     "Scenario",
     "ScenarioError",
+    "TerrainSpec",
     "Timeline",
     "TractorSpec",
     "UnloadResult",
+    "VibrationMode",
+    "VibrationSpec",
+    "WorldMotion",
     "WorldState",
     "boot_in_tractor_frame",
     "commanded_location_estimate",
@@ -94,4 +104,5 @@ __all__ = [
     "relative_vector",
     "simulate_unload",
     "step_response",
+    "world_after",
 ]

@@ -98,6 +98,22 @@ class RainSpec:
 
 
 @dataclass(frozen=True)
+class MotionBlurSpec:
+    """Motion blur over the exposure time, from the camera's motion relative to the scene
+    (the vehicles' speed difference, the cart's swing, the auger's vibration, pitch and
+    roll on rough ground). ``method``: ``off`` (a still instant, today's camera);
+    ``subframes``: the mean of ``subframes`` renders spread over the exposure (exact as the
+    count grows, that many renders); ``velocity``: one render blurred along each pixel's
+    image motion from its depth, its label's body and the camera's motion, in ``taps``
+    samples (cheap; its error against ``subframes`` is published by ``benchmark
+    realism``)."""
+
+    method: Literal["off", "subframes", "velocity"] = "off"
+    subframes: int = field(default=8, metadata=bounds(2, 64))
+    taps: int = field(default=9, metadata=bounds(2, 64))
+
+
+@dataclass(frozen=True)
 class ImagingSpec:
     """Everything between the rendered radiance and the 8-bit image of one camera."""
 
@@ -105,3 +121,4 @@ class ImagingSpec:
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     dust: LensDustSpec = field(default_factory=LensDustSpec)
     rain: RainSpec = field(default_factory=RainSpec)
+    motion_blur: MotionBlurSpec = field(default_factory=MotionBlurSpec)

@@ -46,9 +46,11 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
+from scenes.field import ArticulationSpec, TerrainSpec, VibrationSpec
 from scenes.fill_model import CELL_RANGE_M, GrainFillModel, grid_size
 from scenes.heightmap import Heightmap, load_heightmap_npz
 from scenes.operation import ControllerSpec, PerceptionSpec
+from scenes.plume import DustPlume, RisingDustSpec
 from scenes.specs import (
     CartSpec,
     CombineSpec,
@@ -110,6 +112,9 @@ MAX_FILL_STEPS = 10_000_000
 #: one float64 array of 4 M cells is 32 MB and the model keeps a few; the finest cell,
 #: 5 mm, in the default 8.5 × 3.5 m cart needs 3.4 M, a 30 × 10 m cart at 5 mm 32 M).
 MAX_FILL_CELLS = 4_000_000
+#: Most auger vibration modes a scenario may list (chosen: a tube has a handful of modes
+#: that matter; each one is evaluated every frame).
+MAX_VIBRATION_MODES = 16
 #: Highest a heightmap's initial fill may stand above the rim, m (chosen: the highest
 #: heap the walls hold is half the narrower side times tan α above the rim, 0.74 m for
 #: corn in a 3.5 m wide cart; heights in millimetres land far above).
@@ -177,6 +182,10 @@ class Scenario:
     ground_speed_mps: float = field(default=1.788, metadata=bounds(0.0, 10.0, unit="m/s"))
     lighting: LightingSpec = field(default_factory=LightingSpec)
     dust: DustSpec = field(default_factory=DustSpec)
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
+    articulation: ArticulationSpec = field(default_factory=ArticulationSpec)
+    vibration: VibrationSpec = field(default_factory=VibrationSpec)
+    rising_dust: RisingDustSpec = field(default_factory=RisingDustSpec)
     cameras: tuple[CameraSpec, ...] = ()
     lidars: tuple[LidarMountSpec, ...] = ()
     controller: ControllerSpec = field(default_factory=ControllerSpec)
@@ -752,6 +761,17 @@ def _check_scenario(s: Scenario, merged: _Merged) -> None:
                 f"height_px = {cam.width_px} × {cam.height_px} = {pixels:,} px: at most "
                 f"{MAX_IMAGE_PIXELS:,} px a camera (3840 × 2160, 4K UHD)"
             )
+    if len(s.vibration.modes) > MAX_VIBRATION_MODES:
+        _fail(
+            merged,
+            "vibration.modes",
+            f"{len(s.vibration.modes)} modes",
+            f"a list of at most {MAX_VIBRATION_MODES} modes",
+        )
+    try:
+        DustPlume.of(s)
+    except ValueError as exc:
+        raise ScenarioError(f"{merged.source_of('rising_dust')}: rising_dust: {exc}") from exc
     steps = s.duration_s / s.fill.dt_s
     if steps > MAX_FILL_STEPS:
         _fail_among(

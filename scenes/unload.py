@@ -51,6 +51,15 @@ class AugerPath:
         xs = np.array([w[1] for w in self.waypoints])
         return (float(np.interp(t_s, ts, xs)), self.boot_y_m)
 
+    def boot_x_rate_mps(self, t_s: float) -> float:
+        """d/dt of the boot's cart-frame x at ``t_s``, m/s (the slope of the waypoint
+        segment ``t_s`` is in; 0 outside the waypoints and at a waypoint itself)."""
+        w = self.waypoints
+        for (t0, x0), (t1, x1) in itertools.pairwise(w):
+            if t0 < t_s < t1:
+                return (x1 - x0) / (t1 - t0)
+        return 0.0
+
     def boot_xyz_m(self, t_s: float, boot_z_m: float) -> tuple[float, float, float]:
         """Cart-frame boot position at time ``t_s`` for a boot ``boot_z_m`` above the
         lowest floor point, m."""

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
@@ -26,7 +27,9 @@ from scenes.imaging import ImagingSpec
 from scenes.specs import CartSpec, CombineSpec, SpecError, TractorSpec, bounds
 
 if TYPE_CHECKING:
+    from scenes.field import Field, Terrain
     from scenes.fill_model import GrainFillModel
+    from scenes.plume import DustPlume
     from scenes.scenario import Scenario
 
 LightingKind = Literal["day", "overcast_rain", "night", "dusk_dust"]
@@ -181,6 +184,14 @@ class WorldState:
         Where the stream meets the surface, cart frame, m.
     seed:
         Seed for anything drawn at random in this frame (stream and dust particles).
+    terrain:
+        The ground's relief (:class:`scenes.field.Terrain`), None = the plane z = 0.
+    plume:
+        The dust the unload has raised (:class:`scenes.plume.DustPlume`, read at ``t_s``),
+        None = no rising dust.
+    motion:
+        What the world was composed from, so that :func:`world_after` can compose it a
+        moment later (None for a world made by hand: it then stands still).
     """
 
     t_s: float
@@ -199,10 +210,58 @@ class WorldState:
     lighting: LightingSpec
     dust: DustSpec
     seed: int
+    terrain: Terrain | None = None
+    plume: DustPlume | None = None
+    motion: WorldMotion | None = None
 
     @property
     def auger_on(self) -> bool:
         return self.flow_m3s > 0.0
+
+    @property
+    def boot_cart_m(self) -> np.ndarray:
+        """(3,) float64 the boot point in the cart frame, m (with the auger's swing)."""
+        T = np.asarray(self.T_world_cart, dtype=np.float64)
+        return T[:3, :3].T @ (np.asarray(self.boot_world_m, dtype=np.float64) - T[:3, 3])
+
+
+@dataclass(frozen=True, eq=False)
+class WorldMotion:
+    """What :func:`compose_world` composed a world from: the scenario, the boot's place
+    over the cart as the plant set it (``boot_cart_m``, cart frame, m) and how fast the
+    plant moves it (``boot_rate_cart_mps``, m/s), and the scenario's
+    :class:`scenes.field.Field` (None when the field is off)."""
+
+    scenario: Scenario
+    boot_cart_m: tuple[float, float, float]
+    boot_rate_cart_mps: tuple[float, float, float]
+    field: Field | None
+    #: The boot's true place over the cart, without the auger's swing: where the grain
+    #: pours (``boot_cart_m`` itself unless the field moves the cart), cart frame, m.
+    pour_cart_m: tuple[float, float, float]
+
+
+def world_after(world: WorldState, dt_s: float) -> WorldState:
+    """``world`` ``dt_s`` seconds later (or earlier, for dt_s < 0) as far as motion goes:
+    the vehicles driven on, the boot moved at the plant's rate, the cart swung and the
+    auger shaken as the field says; the grain, the flow, the stream's impact and the
+    plume read at the new time stay those of ``world`` (an exposure is milliseconds). A
+    world made without :class:`WorldMotion` is returned unchanged."""
+    m = world.motion
+    if m is None or dt_s == 0.0:
+        return world
+    boot = tuple(b + r * dt_s for b, r in zip(m.boot_cart_m, m.boot_rate_cart_mps, strict=True))
+    return compose_world(
+        m.scenario,
+        world.t_s + dt_s,
+        world.grain,
+        (boot[0], boot[1], boot[2]),
+        world.flow_m3s,
+        world.impact_xy_m,
+        field=m.field,
+        plume=world.plume,
+        boot_rate_cart_mps=m.boot_rate_cart_mps,
+    )
 
 
 def translation(xyz: tuple[float, float, float] | np.ndarray) -> np.ndarray:
@@ -213,20 +272,28 @@ def translation(xyz: tuple[float, float, float] | np.ndarray) -> np.ndarray:
 
 
 class Timeline:
-    """World states of a scenario over time, driven by the grain fill model.
+    """World states of a scenario over time, driven by the grain fill model (and, with
+    rising dust, the dust plume it raises).
 
     Times must be asked in any order; asking for an earlier time than the last one
     replays from t = 0 (the model is deterministic, so the answer is the same).
     """
 
     def __init__(self, scenario: Scenario) -> None:
+        from scenes.field import Field
+
         self.scenario = scenario
+        self.field = Field(scenario) if Field.active(scenario) else None
         self._model: GrainFillModel | None = None
+        self._plume: DustPlume | None = None
         self._t_s = 0.0
         self._steps = 0
 
     def _restart(self) -> GrainFillModel:
+        from scenes.plume import DustPlume
+
         self._model = self.scenario.fill_model()
+        self._plume = DustPlume.of(self.scenario)
         self._t_s = 0.0
         self._steps = 0
         return self._model
@@ -243,7 +310,14 @@ class Timeline:
             model = self._restart()
         while self._steps < target_steps:
             t0 = self._steps * dt
-            model.step(self._boot_cart(t0), s.unload.flow_m3s(t0), dt)
+            boot, flow = self._boot_cart(t0), s.unload.flow_m3s(t0)
+            if self.field is not None or self._plume is not None:
+                world = self._state(t0, model)
+                if self._plume is not None:
+                    self._plume.emit(t0, dt, world)
+                assert world.motion is not None  # compose_world sets it
+                boot = world.motion.pour_cart_m
+            model.step(boot, flow, dt)
             self._steps += 1
         return self._state(t_s, model)
 
@@ -254,8 +328,20 @@ class Timeline:
     def _state(self, t_s: float, model: GrainFillModel) -> WorldState:
         boot_cart = self._boot_cart(t_s)
         flow = self.scenario.unload.flow_m3s(t_s)
+        if self.field is None and self._plume is None:
+            return compose_world(
+                self.scenario, t_s, model.heightmap, boot_cart, flow, model.impact_point(boot_cart)
+            )
         return compose_world(
-            self.scenario, t_s, model.heightmap, boot_cart, flow, model.impact_point(boot_cart)
+            self.scenario,
+            t_s,
+            model.heightmap,
+            boot_cart,
+            flow,
+            model.impact_point,
+            field=self.field,
+            plume=self._plume,
+            boot_rate_cart_mps=(self.scenario.unload.boot_x_rate_mps(t_s), 0.0, 0.0),
         )
 
 
@@ -265,15 +351,33 @@ def compose_world(
     grain: Heightmap,
     boot_cart_m: tuple[float, float, float],
     flow_m3s: float,
-    impact_xy_m: tuple[float, float],
+    impact_xy_m: tuple[float, float] | Callable[[tuple[float, float, float]], tuple[float, float]],
+    *,
+    field: Field | None = None,
+    plume: DustPlume | None = None,
+    boot_rate_cart_mps: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> WorldState:
     """The world of ``scenario`` at ``t_s`` with the auger boot at ``boot_cart_m`` (cart
     frame, m; z above the lowest floor point): the combine drives at the scenario's ground
     speed, the cart is placed under the boot, the tractor ahead of the cart. ``grain``: the
     surface (cart frame); ``flow_m3s``: the auger's flow (0 = off); ``impact_xy_m``: where
-    the stream lands (cart frame, m)."""
+    the stream lands (cart frame, m), or a function of the boot's place over the cart that
+    says (the fill model's ``impact_point``).
+
+    ``field``: the scenario's :class:`scenes.field.Field` when any of its effects is on
+    (made here when None and the scenario needs one). The vehicles then ride the terrain,
+    the cart swings on its hitch and the auger shakes: ``boot_cart_m`` places the tractor
+    as in the aligned layout, the cart follows it, and the boot's true place over the cart
+    (``motion.pour_cart_m``) is where the grain goes and what a function ``impact_xy_m``
+    is asked. ``plume``: the dust raised so far; ``boot_rate_cart_mps``: how fast the
+    plant moves the boot over the cart (for :func:`world_after`)."""
     s = scenario
     combine, cart, tractor = s.combine, s.cart, s.tractor
+    if field is None:
+        from scenes.field import Field
+
+        if Field.active(s):
+            field = Field(s)
     T_world_combine = translation((s.ground_speed_mps * t_s, 0.0, 0.0))
     boot_combine = np.array(
         [
@@ -294,6 +398,21 @@ def compose_world(
         [combine.boot_forward_m, 0.5 * combine.width_m, 0.8 * combine.height_m]
     )
     pivot_world = T_world_combine[:3, :3] @ pivot_combine + T_world_combine[:3, 3]
+    pour = (float(boot_cart_m[0]), float(boot_cart_m[1]), float(boot_cart_m[2]))
+    if field is not None:
+        poses = field.poses(
+            t_s,
+            (float(T_world_combine[0, 3]), float(T_world_combine[1, 3])),
+            boot_combine,
+            pivot_combine,
+            (float(T_world_tractor[0, 3]), float(T_world_tractor[1, 3])),
+            flow_m3s > 0.0,
+        )
+        T_world_combine, T_world_tractor = poses.T_world_combine, poses.T_world_tractor
+        T_world_cart = poses.T_world_cart
+        pivot_world, boot_world = poses.auger_pivot_world_m, poses.boot_world_m
+        pour = poses.boot_cart_m
+    impact = impact_xy_m(pour) if callable(impact_xy_m) else impact_xy_m
     return WorldState(
         t_s=float(t_s),
         cart=cart,
@@ -307,8 +426,17 @@ def compose_world(
         grain=grain,
         flow_m3s=float(flow_m3s),
         exit_velocity_cart_mps=np.array(combine.exit_velocity_cart_mps()),
-        impact_xy_m=impact_xy_m,
+        impact_xy_m=impact,
         lighting=s.lighting,
         dust=s.dust,
         seed=s.seed,
+        terrain=None if field is None else field.terrain,
+        plume=plume,
+        motion=WorldMotion(
+            s,
+            (float(boot_cart_m[0]), float(boot_cart_m[1]), float(boot_cart_m[2])),
+            boot_rate_cart_mps,
+            field,
+            pour,
+        ),
     )

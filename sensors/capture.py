@@ -19,15 +19,30 @@ from render.geometry import SceneGeometry, image_window
 from render.lights import LightRig, light_rig
 from render.meshes import build_scene, update_scene
 from render.raster import Rasterizer, copy_window
-from scenes.world import CameraSpec, WorldState
+from scenes.world import CameraSpec, WorldState, world_after
 from sensors.camera import PinholeCamera
+from sensors.exposure import check_radiance, exposure_time
 from sensors.imaging import form_image, radiance_needed
-from sensors.lens_dust import LensDust
+from sensors.lens_dust import (
+    LensDust,
+    camera_dust_dose,
+    dirty_lens,
+    lens_dirt_count,
+    lens_dirt_seed,
+)
+from sensors.motion_blur import MotionFrame, RadianceMean, subframe_offsets, velocity_blur
 from sensors.rain import Raindrops
 from sensors.stereo import StereoCamera, disparity_from_depth
 
 #: Ground truth a capture can add to the two images.
 TRUTH_LAYERS = ("depth", "labels", "disparity")
+
+#: The motion-blur methods (``scenes.imaging.MotionBlurSpec.method``) that blur.
+BLUR_METHODS = ("subframes", "velocity")
+
+#: The window a view is limited to when a render needs only the other view of the pair
+#: (chosen: one pixel, the least a window may hold; the pair still fits one shadow map).
+_ONE_PIXEL = (slice(0, 1), slice(0, 1))
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,6 +146,8 @@ class StereoCapturer:
         self._dust: tuple[LensDust, LensDust] | None = None
         self._rain: tuple[Raindrops, Raindrops] | None = None
         self._rain_t_s: float | None = None
+        #: The last dirty lens of each side, by (side, dirt count, base lens identity).
+        self._dirt: dict[tuple[int, int, int], LensDust | None] = {}
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -157,6 +174,31 @@ class StereoCapturer:
                 self._rain = (self._rain[0].advance(dt, rng), self._rain[1].advance(dt, rng))
             self._rain_t_s = t_s
         return self._dust, self._rain
+
+    def _with_dirt(
+        self, world: WorldState, rig: StereoCamera, dust: tuple[LensDust, LensDust] | None
+    ) -> tuple[LensDust | None, LensDust | None] | None:
+        """``dust`` (the lenses' own) with the dirt the rising dust has left on each lens
+        by ``world.t_s`` (:func:`sensors.lens_dust.camera_dust_dose` at the lens, times the
+        plume's ``lens_dirt_per_dose``; the first that many particles of the lens's own
+        dirt sequence, so dirt only accumulates). Unchanged without a plume or dirt."""
+        plume = world.plume
+        if plume is None or plume.spec.lens_dirt_per_dose <= 0.0:
+            return dust
+        lenses = []
+        for i, cam in enumerate((rig.left, rig.right)):
+            dose = camera_dust_dose(world, np.asarray(cam.T_world_cam)[:3, 3])
+            count = lens_dirt_count(plume.spec.lens_dirt_per_dose, dose)
+            base = None if dust is None else dust[i]
+            key = (i, count, id(base))
+            lens = self._dirt.get(key)
+            if lens is None:
+                seed = lens_dirt_seed(world.seed, self.spec.name, i)
+                lens = dirty_lens(base, self.spec.imaging.dust, self.shape, count, seed)
+                self._dirt = {k: v for k, v in self._dirt.items() if k[0] != i}
+                self._dirt[key] = lens
+            lenses.append(lens)
+        return (lenses[0], lenses[1])
 
     def lens_state(self) -> object:
         """What lasts on the lenses between frames (the dust, the raindrops and their
@@ -190,7 +232,27 @@ class StereoCapturer:
         meter's region, or the whole image), and every pixel formed has the value it has
         in a capture of the whole image with the same ``rng`` state
         (``StereoCapture.windows`` says which were formed). Truth layers cover the pixels
-        rendered."""
+        rendered.
+
+        Motion blur (``spec.imaging.motion_blur``, :mod:`sensors.motion_blur`): with a
+        method other than ``off`` the radiance each view forms its image from is the
+        scene integrated over that view's exposure time e, centred on ``world.t_s``. The
+        time is ``exposure_s`` for a fixed exposure, and for auto exposure the time the
+        meter picks on the view's un-blurred render at ``world.t_s`` (through the lens, as
+        :func:`sensors.imaging.form_image` meters; a render that also draws depth, as
+        ``velocity`` and truth do, differs from a colour-only one in the few pixels where
+        two surfaces lie within one depth-buffer step); the image is then formed at that
+        time. ``subframes`` renders the pair at ``world_after(world, δ)`` for the offsets δ of
+        :func:`sensors.motion_blur.subframe_offsets` and averages the radiance (views of
+        different exposure times are rendered in calls of their own, the other view
+        limited to one pixel, so each sub-frame keeps the pair's shadow map); with auto
+        exposure or truth it renders the instant ``world.t_s`` once more. ``velocity``
+        renders once, with depth and labels, and blurs each view along its pixels' image
+        motion between the cameras and bodies of ``world_after(world, ∓e/2)``. Both render
+        the whole image (a ``window`` limits only the pixels formed, and the truth layers
+        then cover every pixel). The truth layers (depth, labels, disparity) are those of
+        the instant ``world.t_s``. With ``off`` the capture is the still instant, byte for
+        byte."""
         unknown = set(truth) - set(TRUTH_LAYERS)
         if unknown:
             raise ValueError(
@@ -205,7 +267,8 @@ class StereoCapturer:
         else:
             update_scene(self._scene, world)
         want_depth = "depth" in truth or "disparity" in truth
-        dust, rain = self._lens(world.t_s, rng)
+        own_dust, rain = self._lens(world.t_s, rng)
+        dust = self._with_dirt(world, rig, own_dust)
         lights = light_rig(world)  # one rig for both views and the sun on both lenses
         images, exposures, depths = [], [], []
         labels = None
@@ -225,6 +288,8 @@ class StereoCapturer:
                 if roi is None or not roi.any():
                     roi = np.ones(self.shape, dtype=bool)
             rois.append(roi)
+        if self.spec.imaging.motion_blur.method != "off":
+            return self._capture_blurred(world, rng, truth, window, rig, lights, rois)
         raining = rain is not None
         drawn = [radiance_needed(self.spec.imaging, self.shape, window, r, raining) for r in rois]
         # Both views in one call: one shadow map for the pair, the right view drawn while
@@ -273,6 +338,172 @@ class StereoCapturer:
             windows=(windows[0], windows[1]),
         )
 
+    def _capture_blurred(
+        self,
+        world: WorldState,
+        rng: np.random.Generator,
+        truth: Collection[str],
+        window: tuple[slice, slice] | None,
+        rig: StereoCamera,
+        lights: LightRig,
+        rois: list[np.ndarray | None],
+    ) -> StereoCapture:
+        """:meth:`capture` with motion blur on (its docstring); the lens state is drawn."""
+        imaging = self.spec.imaging
+        blur = imaging.motion_blur
+        if blur.method not in BLUR_METHODS:
+            raise ValueError(
+                f"camera {self.spec.name!r}: imaging.motion_blur.method must be 'off' or one "
+                f"of {', '.join(map(repr, BLUR_METHODS))}, got {blur.method!r}"
+            )
+        if imaging.exposure.mode not in ("fixed", "auto"):
+            raise ValueError(
+                f"camera {self.spec.name!r}: imaging.exposure.mode must be 'fixed' or "
+                f"'auto', got {imaging.exposure.mode!r}"
+            )
+        assert self._scene is not None  # built by capture
+        dust, rain = self._with_dirt(world, rig, self._dust), self._rain
+        cameras = (rig.left, rig.right)
+        suns = [sun_on_lens(lights, cam.T_world_cam) for cam in cameras]
+        velocity = blur.method == "velocity"
+        auto = imaging.exposure.mode == "auto"
+        want_depth = "depth" in truth or "disparity" in truth
+        # The render of the instant itself: what the velocity method blurs, what the meter
+        # reads, and the truth layers.
+        outputs: list[list[str]] = []
+        for i in range(len(cameras)):
+            view_outputs = ["rgb"] if velocity or auto else []
+            if velocity or want_depth:
+                view_outputs.append("depth")
+            if velocity or (i == 0 and "labels" in truth):
+                view_outputs.append("labels")
+            outputs.append(view_outputs)
+        centre: list[dict[str, np.ndarray]] = []
+        if any(outputs):
+            centre = self._raster.render_views(
+                world,
+                cameras,
+                [o if o else ["depth"] for o in outputs],
+                scene=self._scene,
+                lights=lights,
+                copy=False,
+                windows=[None if o else _ONE_PIXEL for o in outputs],
+            )
+        depths = [copy_window(c["depth"], "depth", None) for c in centre] if want_depth else []
+        labels = None
+        if "labels" in truth:
+            labels = copy_window(centre[0]["labels"], "labels", None)
+        exposures = [
+            self._metered(centre[i]["rgb"], i, rois[i], suns[i])
+            if auto
+            else float(imaging.exposure.exposure_s)
+            for i in range(len(cameras))
+        ]
+        if velocity:
+            radiance = [
+                self._velocity(world, i, cameras[i], centre[i], exposures[i])
+                for i in range(len(cameras))
+            ]
+        else:
+            radiance = self._subframes(world, exposures)
+        images, windows = [], []
+        for i in range(len(cameras)):
+            exposure = dataclasses.replace(imaging.exposure, mode="fixed", exposure_s=exposures[i])
+            formed = form_image(
+                radiance[i],
+                dataclasses.replace(imaging, exposure=exposure),
+                rng,
+                roi_mask=rois[i],
+                sun_radiance_in_view=suns[i],
+                dust=None if dust is None else dust[i],
+                rain=None if rain is None else rain[i],
+                window=window,
+            )
+            images.append(formed.image)
+            windows.append(formed.window)
+        disparity = None
+        if "disparity" in truth:
+            d, occluded = disparity_from_depth(depths[0], depths[1], rig)
+            disparity = np.where(occluded, np.float32(np.nan), d).astype(np.float32)
+        return StereoCapture(
+            rig=rig,
+            left=images[0],
+            right=images[1],
+            exposure_s=(exposures[0], exposures[1]),
+            depth_left_m=depths[0] if want_depth else None,
+            depth_right_m=depths[1] if want_depth else None,
+            labels_left=labels,
+            disparity_px=disparity,
+            windows=(windows[0], windows[1]),
+        )
+
+    def _metered(
+        self, rgb: np.ndarray, view: int, roi: np.ndarray | None, sun: np.ndarray
+    ) -> float:
+        """The auto exposure of ``view`` metered on its render ``rgb`` through its lens
+        (raindrops, then dust), as :func:`sensors.imaging.form_image` meters."""
+        imaging = self.spec.imaging
+        scene = check_radiance(rgb)
+        if self._rain is not None:
+            scene = self._rain[view].apply(scene)
+        if self._dust is not None:
+            scene = self._dust[view].apply(scene, sun)
+        return exposure_time(scene, imaging.exposure, imaging.noise, roi)
+
+    def _velocity(
+        self,
+        world: WorldState,
+        view: int,
+        camera: PinholeCamera,
+        rendered: dict[str, np.ndarray],
+        exposure_s: float,
+    ) -> np.ndarray:
+        """The ``velocity`` blur of ``view`` (``camera`` in ``world``, its render
+        ``rendered``) over ``exposure_s``."""
+        ends = []
+        for dt_s in (-0.5 * exposure_s, 0.5 * exposure_s):
+            moved = world_after(world, dt_s)
+            rig = self.rig(moved)
+            ends.append(MotionFrame.of((rig.left, rig.right)[view], moved))
+        return velocity_blur(
+            rendered["rgb"],
+            rendered["depth"],
+            rendered["labels"],
+            MotionFrame.of(camera, world),
+            ends[0],
+            ends[1],
+            self.spec.imaging.motion_blur.taps,
+        )
+
+    def _subframes(self, world: WorldState, exposures: list[float]) -> list[np.ndarray]:
+        """The ``subframes`` blur of both views of ``world``: per view the mean radiance
+        of the renders at its sub-frame offsets (views of one exposure time share every
+        render)."""
+        assert self._scene is not None  # built by capture
+        count = self.spec.imaging.motion_blur.subframes
+        views = range(len(exposures))
+        groups = [(exposures[0], tuple(views))]
+        if any(e != exposures[0] for e in exposures):
+            groups = [(exposures[i], (i,)) for i in views]
+        means = [RadianceMean() for _ in views]
+        for exposure_s, members in groups:
+            for offset in subframe_offsets(exposure_s, count):
+                moved = world_after(world, float(offset))
+                update_scene(self._scene, moved)
+                rig = self.rig(moved)
+                renders = self._raster.render_views(
+                    moved,
+                    (rig.left, rig.right),
+                    [["rgb"] for _ in views],
+                    scene=self._scene,
+                    lights=light_rig(moved),
+                    copy=False,
+                    windows=[None if i in members else _ONE_PIXEL for i in views],
+                )
+                for i in members:
+                    means[i].add(renders[i]["rgb"])
+        return [m.mean() for m in means]
+
 
 def sized(spec: CameraSpec, width_px: int, height_px: int) -> CameraSpec:
     """``spec`` at another resolution (same field of view)."""
@@ -291,6 +522,7 @@ def frame_rng(seed: int, frame: int) -> np.random.Generator:
 
 
 __all__ = [
+    "BLUR_METHODS",
     "TRUTH_LAYERS",
     "StereoCapture",
     "StereoCapturer",

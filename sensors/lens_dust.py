@@ -21,19 +21,33 @@ The three regimes of section 3.3.2 follow for a particle of radius R:
 Lens plane to image: the lens's ``lens_diameter_mm`` spans the image diagonal, so one
 millimetre on the lens is hypot(H, W) / lens_diameter_mm pixels (chosen: the image is the
 lens's inscribed rectangle). Particles are placed uniformly over that lens disk.
+
+Dirt that accumulates (``rising_dust.lens_dirt_per_dose``, :mod:`scenes.plume`): a lens
+that has taken a dust dose D (particles·s/m³, :func:`camera_dust_dose`: the plume's
+density integrated along the camera's path) carries ``spec.count`` +
+round(lens_dirt_per_dose · D) particles (:func:`lens_particle_count`, the dirt capped at
+:data:`MAX_LENS_DIRT_PARTICLES`). The dirt is the same dust as ``spec`` describes (size,
+spread, opacity). Its particles are the first ones of a fixed sequence drawn from a seeded
+generator (:func:`lens_dirt_seed`, :func:`dirt_particles`), so a larger dose keeps every
+particle of a smaller one and adds more: dirt only accumulates.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import zlib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import fftconvolve
 
 from scenes.imaging import LensDustSpec
 from sensors.exposure import check_radiance
+
+if TYPE_CHECKING:
+    from scenes.world import WorldState
 
 #: Largest single-particle opacity kept when transmissions multiply, so log(1 − α) stays
 #: finite; a fully opaque particle then transmits 1e-7 (chosen, below float32 resolution).
@@ -45,6 +59,16 @@ _ATTENUATION_FLOOR = 1e-7
 
 #: Particles are rasterised in batches of at most this many pixel samples (memory bound).
 _BATCH_SAMPLES = 4_000_000
+
+#: Most dirt particles a lens gathers from the rising dust (chosen: as many as a
+#: ``LensDustSpec`` may hold; far past the dose that covers a lens).
+MAX_LENS_DIRT_PARTICLES = 1_000_000
+#: Dirt particles drawn from one child of a lens's dirt seed (chosen: a block costs a few
+#: tens of microseconds to draw, and a lens draws at most one block it does not use).
+DIRT_BLOCK_PARTICLES = 4096
+#: Spawn key of the lens dirt's seeded draws (distinct from every frame's
+#: ``SeedSequence([seed, frame])``, which has no spawn key, and from the field's keys).
+_LENS_DIRT_KEY = 4
 
 
 def px_per_mm(shape: tuple[int, int], lens_diameter_mm: float) -> float:
@@ -274,3 +298,125 @@ class LensDust:
         if self.scatter > 0.0 and np.any(sun > 0.0):
             out += att * (np.float32(self.scatter) * sun)
         return out
+
+
+# -- dirt that accumulates ---------------------------------------------------------------
+
+
+def lens_dirt_count(lens_dirt_per_dose: float, dose: float) -> int:
+    """Dirt particles on a lens after a dust dose ``dose`` (particles·s/m³):
+    round(lens_dirt_per_dose · dose), at most :data:`MAX_LENS_DIRT_PARTICLES`."""
+    rate, d = float(lens_dirt_per_dose), float(dose)
+    if not (math.isfinite(rate) and rate >= 0.0):
+        raise ValueError(f"lens_dirt_per_dose must be finite and >= 0, got {lens_dirt_per_dose!r}")
+    if not (math.isfinite(d) and d >= 0.0):
+        raise ValueError(f"dose must be finite and >= 0 particles·s/m³, got {dose!r}")
+    return min(MAX_LENS_DIRT_PARTICLES, math.floor(rate * d + 0.5))
+
+
+def lens_particle_count(spec: LensDustSpec, lens_dirt_per_dose: float, dose: float) -> int:
+    """Particles on a lens at dust dose ``dose``: ``spec.count`` + :func:`lens_dirt_count`."""
+    return int(spec.count) + lens_dirt_count(lens_dirt_per_dose, dose)
+
+
+def lens_dirt_seed(seed: int, camera_name: str, lens_index: int) -> np.random.SeedSequence:
+    """The seed of one lens's dirt: from the world's ``seed``, the camera's name (its
+    CRC-32) and the lens (0 = left, 1 = right), under a spawn key of its own."""
+    if not (isinstance(lens_index, int) and lens_index >= 0):
+        raise ValueError(f"lens_index must be an integer >= 0, got {lens_index!r}")
+    name = zlib.crc32(camera_name.encode("utf-8"))
+    return np.random.SeedSequence([int(seed), name, lens_index], spawn_key=(_LENS_DIRT_KEY,))
+
+
+def dirt_particles(
+    spec: LensDustSpec, shape: tuple[int, int], count: int, seed: np.random.SeedSequence
+) -> tuple[np.ndarray, np.ndarray]:
+    """The first ``count`` particles of the dirt sequence of ``seed``: centres (count, 2)
+    and radii (count,) float64, px, placed and sized as :meth:`LensDust.sample` places
+    them. Particle i comes from block i // :data:`DIRT_BLOCK_PARTICLES`, drawn from its own
+    child of ``seed``, so it does not depend on ``count`` (the prefix property)."""
+    n = int(count)
+    if not 0 <= n <= MAX_LENS_DIRT_PARTICLES:
+        raise ValueError(
+            f"count must be in [0, {MAX_LENS_DIRT_PARTICLES:,}] dirt particles, got {count!r}"
+        )
+    height, width = (int(s) for s in shape)
+    scale = px_per_mm((height, width), spec.lens_diameter_mm)
+    lens_radius = 0.5 * math.hypot(height, width)
+    centres, radii = [], []
+    for block in range(-(-n // DIRT_BLOCK_PARTICLES)):
+        child = np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, block))
+        rng = np.random.default_rng(child)
+        size = DIRT_BLOCK_PARTICLES
+        r = lens_radius * np.sqrt(rng.random(size))
+        phi = rng.random(size) * (2.0 * math.pi)
+        diam_mm = spec.size_mm * np.exp(spec.size_spread * rng.standard_normal(size))
+        centres.append(
+            np.column_stack(
+                (0.5 * (width - 1) + r * np.cos(phi), 0.5 * (height - 1) + r * np.sin(phi))
+            )
+        )
+        radii.append(0.5 * diam_mm * scale)
+    if not centres:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.concatenate(centres)[:n], np.concatenate(radii)[:n]
+
+
+def dirty_lens(
+    base: LensDust | None,
+    spec: LensDustSpec,
+    shape: tuple[int, int],
+    count: int,
+    seed: np.random.SeedSequence,
+) -> LensDust | None:
+    """``base`` (the lens's own dust, :meth:`LensDust.sample` of ``spec``, or None when
+    ``spec.count`` is 0) with the first ``count`` dirt particles of ``seed`` added, of
+    ``spec.opacity``. ``count`` 0 returns ``base`` itself."""
+    if int(count) == 0:
+        return base
+    height, width = (int(s) for s in shape)
+    centres, radii = dirt_particles(spec, (height, width), count, seed)
+    opacity = np.full(len(radii), spec.opacity)
+    if base is None:
+        scale = px_per_mm((height, width), spec.lens_diameter_mm)
+        return LensDust(
+            shape=(height, width),
+            centers_px=centres,
+            radii_px=radii,
+            opacity=opacity,
+            aperture_radius_px=0.5 * spec.aperture_mm * scale,
+            scatter=spec.scatter,
+        )
+    if base.shape != (height, width):
+        raise ValueError(f"base lens is {base.shape}, the dirt's image is {(height, width)}")
+    return LensDust(
+        shape=base.shape,
+        centers_px=np.concatenate([base.centers_px, centres]),
+        radii_px=np.concatenate([base.radii_px, radii]),
+        opacity=np.concatenate([base.opacity, opacity]),
+        aperture_radius_px=base.aperture_radius_px,
+        scatter=base.scatter,
+    )
+
+
+def combine_velocity_world_mps(world: WorldState) -> np.ndarray:
+    """(3,) float64 the combine's velocity, world m/s: the scenario's ground speed along
+    +x (the world frame's travel direction); zero for a world made by hand (no
+    ``motion``), which stands still."""
+    if world.motion is None:
+        return np.zeros(3)
+    return np.array([float(world.motion.scenario.ground_speed_mps), 0.0, 0.0])
+
+
+def camera_dust_dose(world: WorldState, position_world_m: np.ndarray) -> float:
+    """The dust dose a camera riding the combine has taken by ``world.t_s``,
+    particles·s/m³: :meth:`scenes.plume.DustPlume.dose` along the straight path through
+    ``position_world_m`` ((3,) world m, where it is at ``world.t_s``) at the combine's
+    velocity. 0 without a plume."""
+    if world.plume is None:
+        return 0.0
+    return world.plume.dose(
+        np.asarray(position_world_m, dtype=np.float64),
+        combine_velocity_world_mps(world),
+        world.t_s,
+    )

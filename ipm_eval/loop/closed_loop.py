@@ -82,9 +82,11 @@ from ipm_eval.perception.sources import (
     make_perception,
 )
 from scenes.constants import BUSHEL_M3
+from scenes.field import Field
 from scenes.gnss import GnssPair
 from scenes.heightmap import IPM_GRID_SHAPE
 from scenes.machine_sync import MachineSync
+from scenes.plume import DustPlume
 from scenes.scenario import Scenario
 from scenes.world import compose_world
 
@@ -239,6 +241,8 @@ class ClosedLoop:
         self._flow_m3s = s.unload.flow_bu_s * BUSHEL_M3
         self._boot_y = s.unload.boot_y_m
         self._boot_z = s.combine.boot_height_m
+        self._field = Field(s) if Field.active(s) else None
+        plume = DustPlume.of(s)
 
         self._capturer: Any = None
         self._lidar: Callable[[Any, np.random.Generator], np.ndarray] | None = None
@@ -278,7 +282,7 @@ class ClosedLoop:
         self._wall_start = time.perf_counter()
         self._wall_s = math.nan
         self._k = 0
-        self._tick = self._sense(0, _Plant(model, sync), False)
+        self._tick = self._sense(0, _Plant(model, sync, plume), False)
         record = self._run_tick()
         self._started = True
         return record
@@ -367,10 +371,28 @@ class ClosedLoop:
         s, spec = self._s, self._s.perception
         t = k * self.period_s
         boot = (self._geometry.boot_x_cart_m(plant.sync.position_m), self._boot_y, self._boot_z)
-        impact = plant.model.impact_point(boot)
         surface = plant.model.heightmap
         flow = self._flow_m3s if auger_on else 0.0
-        world = compose_world(s, t, surface, boot, flow, impact)
+        if self._field is None and plant.plume is None:
+            impact = plant.model.impact_point(boot)
+            world = compose_world(s, t, surface, boot, flow, impact)
+        else:
+            world = compose_world(
+                s,
+                t,
+                surface,
+                boot,
+                flow,
+                plant.model.impact_point,
+                field=self._field,
+                plume=plant.plume,
+                boot_rate_cart_mps=(plant.boot_rate_mps, 0.0, 0.0),
+            )
+            assert world.motion is not None  # compose_world sets it
+            pour = world.motion.pour_cart_m
+            plant.pour_offset_m = (pour[0] - boot[0], pour[1] - boot[1], pour[2] - boot[2])
+            plant.world = world
+            boot, impact = pour, world.impact_xy_m
         tick = _Tick(t, plant, boot, impact, surface, world, plant_s=plant_s)
         clock = time.perf_counter()
         if not spec.in_outage(t):
@@ -390,10 +412,25 @@ class ClosedLoop:
         place with the auger ``auger_on``, then sensed."""
         clock = time.perf_counter()
         flow = self._flow_m3s if auger_on else 0.0
-        for _ in range(self._n_sub):
+        if self._field is None and plant.plume is None:
+            for _ in range(self._n_sub):
+                x = self._geometry.boot_x_cart_m(plant.sync.position_m)
+                plant.model.step((x, self._boot_y, self._boot_z), flow, self._dt_s)
+                plant.sync.step(self._dt_s)
+            return self._sense(k, plant, auger_on, time.perf_counter() - clock)
+        dx, dy, dz = plant.pour_offset_m
+        x_start = self._geometry.boot_x_cart_m(plant.sync.position_m)
+        source = plant.world
+        if plant.plume is not None and source is not None and source.flow_m3s != flow:
+            source = dataclasses.replace(source, flow_m3s=flow)
+        for i in range(self._n_sub):
             x = self._geometry.boot_x_cart_m(plant.sync.position_m)
-            plant.model.step((x, self._boot_y, self._boot_z), flow, self._dt_s)
+            if plant.plume is not None and source is not None:
+                plant.plume.emit((k - 1) * self.period_s + i * self._dt_s, self._dt_s, source)
+            plant.model.step((x + dx, self._boot_y + dy, self._boot_z + dz), flow, self._dt_s)
             plant.sync.step(self._dt_s)
+        x_end = self._geometry.boot_x_cart_m(plant.sync.position_m)
+        plant.boot_rate_mps = (x_end - x_start) / self.period_s
         return self._sense(k, plant, auger_on, time.perf_counter() - clock)
 
     def _run_tick(self) -> TickRecord:
@@ -542,13 +579,29 @@ def run_loop(
 
 @dataclass
 class _Plant:
-    """The plant between ticks: the grain fill model and Machine Sync."""
+    """The plant between ticks: the grain fill model and Machine Sync, and what the field
+    world adds (None / zero without it): the dust plume raised so far, where the boot
+    truly is over the cart relative to where Machine Sync puts it (``pour_offset_m``, as
+    of the last tick sensed, held for the next period like the auger command), the world
+    of that tick (the plume's source), and how fast Machine Sync moved the boot over the
+    last period (``boot_rate_mps``, cart x)."""
 
     model: Any
     sync: MachineSync
+    plume: Any = None
+    pour_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    world: Any = None
+    boot_rate_mps: float = 0.0
 
     def copy(self) -> _Plant:
-        return _Plant(copy.deepcopy(self.model), copy.deepcopy(self.sync))
+        return _Plant(
+            copy.deepcopy(self.model),
+            copy.deepcopy(self.sync),
+            copy.deepcopy(self.plume),
+            self.pour_offset_m,
+            self.world,
+            self.boot_rate_mps,
+        )
 
 
 @dataclass(eq=False)

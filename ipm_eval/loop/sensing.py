@@ -4,6 +4,7 @@ in the cart frame."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -13,15 +14,30 @@ from scenes.gnss import AntennaState, GnssPair
 from scenes.scenario import Scenario
 
 
+def _heading_rad(T_world_vehicle: np.ndarray) -> float:
+    """Compass bearing of a vehicle's x axis: clockwise from world +x (north), so the
+    negative of its yaw toward +y (west); +0.0 for a vehicle facing north."""
+    return 0.0 - math.atan2(float(T_world_vehicle[1, 0]), float(T_world_vehicle[0, 0]))
+
+
 def gnss_boot_x(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> float:
     """The boot's cart-frame x as the controller measures it: both antennas' fixes (world
-    x north, y west; heading 0 = north = the travel direction), Eq. 5.1-5.4."""
+    x north, y west; heading 0 = north = the travel direction), Eq. 5.1-5.4. Only the
+    tractor and the combine carry antennas: the cart is taken to be where the aligned
+    layout puts it behind the tractor (``antenna_to_cart_centre_m``), so a cart swung on
+    its hitch or tilted on rough ground is an offset this does not see."""
     speed = scenario.ground_speed_mps
     combine = AntennaState(
-        float(world.T_world_combine[0, 3]), float(world.T_world_combine[1, 3]), 0.0, speed
+        float(world.T_world_combine[0, 3]),
+        float(world.T_world_combine[1, 3]),
+        _heading_rad(world.T_world_combine),
+        speed,
     )
     tractor = AntennaState(
-        float(world.T_world_tractor[0, 3]), float(world.T_world_tractor[1, 3]), 0.0, speed
+        float(world.T_world_tractor[0, 3]),
+        float(world.T_world_tractor[1, 3]),
+        _heading_rad(world.T_world_tractor),
+        speed,
     )
     gnss.poll(t_s, combine, tractor)
     boot_in_combine = (scenario.combine.boot_forward_m, scenario.combine.auger_reach_m)

@@ -90,6 +90,28 @@ def test_circular_extends_is_an_error(tmp_path):
         ("unload: {waypoints: [[5, 1], [0, 2]]}\n", "unload", "non-decreasing"),
         ("dwell: 3\n", "dwell = 3", "unknown key"),
         ("cart: 3\n", "cart = 3", "mapping"),
+        ("terrain: {roughnes_m: 0.1}\n", "terrain.roughnes_m", "did you mean 'roughness_m'"),
+        ("terrain: {roughness_m: 0.6}\n", "terrain.roughness_m = 0.6", "[0, 0.5] m"),
+        ("terrain: {slope_deg: -1.0}\n", "terrain.slope_deg = -1", "[0, 15] deg"),
+        ("articulation: {enabled: 1}\n", "articulation.enabled = 1", "true or false"),
+        ("articulation: {weave_m: 4.0}\n", "articulation.weave_m = 4", "[0, 3] m"),
+        (
+            "vibration: {modes: [{amplitude_deg: 0.2, frequency_hz: 100.0}]}\n",
+            "vibration.modes[0].frequency_hz = 100",
+            "[0.1, 60] Hz",
+        ),
+        ("vibration: {modes: [{axis: up}]}\n", "vibration.modes[0].axis = 'up'", "vertical"),
+        (
+            "vibration: {modes: [" + ", ".join(["{amplitude_deg: 0.1}"] * 17) + "]}\n",
+            "vibration.modes = '17 modes'",
+            "at most 16 modes",
+        ),
+        ("rising_dust: {emision_per_m3: 1.0}\n", "rising_dust.emision_per_m3", "did you mean"),
+        (
+            "cameras: [{name: ipm, imaging: {motion_blur: {method: smear}}}]\n",
+            "cameras[0].imaging.motion_blur.method = 'smear'",
+            "off, subframes, velocity",
+        ),
     ],
 )
 def test_bad_values_name_file_key_value_and_allowed(tmp_path, text, key, fragment):
