@@ -179,16 +179,19 @@ class StereoCapturer:
         self, world: WorldState, rig: StereoCamera, dust: tuple[LensDust, LensDust] | None
     ) -> tuple[LensDust | None, LensDust | None] | None:
         """``dust`` (the lenses' own) with the dirt the rising dust has left on each lens
-        by ``world.t_s`` (:func:`sensors.lens_dust.camera_dust_dose` at the lens, times the
-        plume's ``lens_dirt_per_dose``; the first that many particles of the lens's own
-        dirt sequence, so dirt only accumulates). Unchanged without a plume or dirt."""
+        by ``world.t_s`` (:func:`sensors.lens_dust.camera_dust_dose` at the middle of the
+        rig, times the plume's ``lens_dirt_per_dose``; the first that many particles of
+        each lens's own dirt sequence, so dirt only accumulates). Unchanged without a
+        plume or dirt."""
         plume = world.plume
         if plume is None or plume.spec.lens_dirt_per_dose <= 0.0:
             return dust
+        # One dose for the pair, at the rig's middle: the lenses are a baseline apart in
+        # a plume metres across, and the dose is the costly part.
+        middle = 0.5 * (rig.left.T_world_cam[:3, 3] + rig.right.T_world_cam[:3, 3])
+        count = lens_dirt_count(plume.spec.lens_dirt_per_dose, camera_dust_dose(world, middle))
         lenses = []
-        for i, cam in enumerate((rig.left, rig.right)):
-            dose = camera_dust_dose(world, np.asarray(cam.T_world_cam)[:3, 3])
-            count = lens_dirt_count(plume.spec.lens_dirt_per_dose, dose)
+        for i in range(2):
             base = None if dust is None else dust[i]
             key = (i, count, id(base))
             lens = self._dirt.get(key)

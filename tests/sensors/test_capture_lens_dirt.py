@@ -1,5 +1,5 @@
-"""A capture in rising dust: each lens gathers the dirt its dose of airborne dust says,
-and only gathers (the dirt of an earlier frame is still there later)."""
+"""A capture in rising dust: each lens gathers the dirt the rig's dose of airborne dust
+says, and only gathers (the dirt of an earlier frame is still there later)."""
 
 from __future__ import annotations
 
@@ -29,9 +29,10 @@ def test_lens_dirt_follows_the_dose_and_only_accumulates() -> None:
         rig = capturer.rig(world)
         lenses = capturer._with_dirt(world, rig, capturer._dust)
         assert lenses is not None
-        for i, cam in enumerate((rig.left, rig.right)):
-            dose = camera_dust_dose(world, cam.T_world_cam[:3, 3])
-            expected = s.camera("ipm").imaging.dust.count + lens_dirt_count(rate, dose)
+        middle = 0.5 * (rig.left.T_world_cam[:3, 3] + rig.right.T_world_cam[:3, 3])
+        dose = camera_dust_dose(world, middle)
+        expected = s.camera("ipm").imaging.dust.count + lens_dirt_count(rate, dose)
+        for i in range(2):
             lens = lenses[i]
             assert (0 if lens is None else len(lens.radii_px)) == expected
             if previous is not None and previous[i] is not None:
