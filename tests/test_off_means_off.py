@@ -127,6 +127,7 @@ def test_capture_and_scan_unchanged(scenario_file: Path) -> None:
     assert capture_digest(scenario_file) == CAPTURE_DIGEST
 
 
+@pytest.mark.slow
 def test_dataset_unchanged(scenario_file: Path, tmp_path: Path) -> None:
     assert dataset_digest(scenario_file, tmp_path / "ds") == DATASET_DIGEST
 

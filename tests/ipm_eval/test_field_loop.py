@@ -60,6 +60,7 @@ class _TruthWithCameras(GroundTruthPerception):
     sensors = ("truth", "stereo")
 
 
+@pytest.mark.slow
 def test_sensing_ahead_gives_the_same_field_run() -> None:
     s = _small(QUICK_FIELD)
     ahead = ClosedLoop(s, _TruthWithCameras(), sense_ahead=True).run()
