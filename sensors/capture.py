@@ -24,9 +24,9 @@ from sensors.camera import PinholeCamera
 from sensors.exposure import check_radiance, exposure_time
 from sensors.imaging import form_image, radiance_needed
 from sensors.lens_dust import (
+    GatheringLens,
     LensDust,
     camera_dust_dose,
-    dirty_lens,
     lens_dirt_count,
     lens_dirt_seed,
 )
@@ -147,7 +147,8 @@ class StereoCapturer:
         self._rain: tuple[Raindrops, Raindrops] | None = None
         self._rain_t_s: float | None = None
         #: The last dirty lens of each side, by (side, dirt count, base lens identity).
-        self._dirt: dict[tuple[int, int, int], LensDust | None] = {}
+        # Per lens: the world seed its dirt is drawn for, and the lens gathering it.
+        self._dirt: dict[int, tuple[int, GatheringLens]] = {}
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -193,14 +194,12 @@ class StereoCapturer:
         lenses = []
         for i in range(2):
             base = None if dust is None else dust[i]
-            key = (i, count, id(base))
-            lens = self._dirt.get(key)
-            if lens is None:
+            held = self._dirt.get(i)
+            if held is None or held[0] != world.seed or held[1].base is not base:
                 seed = lens_dirt_seed(world.seed, self.spec.name, i)
-                lens = dirty_lens(base, self.spec.imaging.dust, self.shape, count, seed)
-                self._dirt = {k: v for k, v in self._dirt.items() if k[0] != i}
-                self._dirt[key] = lens
-            lenses.append(lens)
+                held = (world.seed, GatheringLens(base, self.spec.imaging.dust, self.shape, seed))
+                self._dirt[i] = held
+            lenses.append(held[1].at(count))
         return (lenses[0], lenses[1])
 
     def lens_state(self) -> object:

@@ -29,7 +29,9 @@ round(lens_dirt_per_dose · D) particles (:func:`lens_particle_count`, the dirt 
 :data:`MAX_LENS_DIRT_PARTICLES`). The dirt is the same dust as ``spec`` describes (size,
 spread, opacity). Its particles are the first ones of a fixed sequence drawn from a seeded
 generator (:func:`lens_dirt_seed`, :func:`dirt_particles`), so a larger dose keeps every
-particle of a smaller one and adds more: dirt only accumulates.
+particle of a smaller one and adds more: dirt only accumulates. Its attenuation is kept
+up to date as particles land (:class:`DirtLayer`, :class:`GatheringLens`) instead of
+recomputed, with the same bytes however the particles arrived.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import numpy as np
 from scipy.signal import fftconvolve
 
 from scenes.imaging import LensDustSpec
+from sensors.dirt_kernel import OPACITY_UNITS, add_particles, rescatter
 from sensors.exposure import check_radiance
 
 if TYPE_CHECKING:
@@ -83,12 +86,18 @@ def disk_kernel(radius_px: float) -> np.ndarray:
     Coverage per pixel is the linear ramp clip(r + 0.5 − d, 0, 1) (d: distance of the
     pixel centre); a radius under half a pixel gives the single-pixel identity kernel.
     """
+    k = disk_coverage(radius_px)
+    return k / k.sum()
+
+
+def disk_coverage(radius_px: float) -> np.ndarray:
+    """(2n + 1, 2n + 1) float64 coverage clip(r + 0.5 − d, 0, 1) of the disk of radius
+    ``radius_px`` (n = ceil(r + 0.5)): :func:`disk_kernel` before it is normalised."""
     if not (math.isfinite(radius_px) and radius_px >= 0.0):
         raise ValueError(f"radius_px must be finite and >= 0, got {radius_px!r}")
     n = math.ceil(radius_px + 0.5)
     y, x = np.mgrid[-n : n + 1, -n : n + 1]
-    k = np.clip(radius_px + 0.5 - np.hypot(x, y), 0.0, 1.0)
-    return k / k.sum()
+    return np.clip(radius_px + 0.5 - np.hypot(x, y), 0.0, 1.0)
 
 
 def _rasterise_log_transmission(
@@ -144,6 +153,16 @@ def _rasterise_log_transmission(
     return total.reshape(h, w)
 
 
+def _finished(attenuation: np.ndarray) -> np.ndarray:
+    """(H, W) float32 read-only attenuation in [0, 1] of a float64 one: FFT round-off under
+    :data:`_ATTENUATION_FLOOR` set to 0, then clipped."""
+    att = np.array(attenuation, dtype=np.float64)
+    att[att < _ATTENUATION_FLOOR] = 0.0
+    out = np.clip(att, 0.0, 1.0).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class LensDust:
     """Dust particles on one camera's lens, in image pixel coordinates.
@@ -163,6 +182,10 @@ class LensDust:
         Radius a of the aperture's projection on the lens plane, px.
     scatter:
         Share of the direct sunlight on the lens that opaque dust scatters into the image.
+    dirt:
+        How many of the particles, the last ones, are dirt gathered from the rising dust
+        (:func:`dirty_lens`); their attenuation is added by a :class:`DirtLayer`, which can
+        be extended particle by particle. 0: none.
     """
 
     shape: tuple[int, int]
@@ -171,6 +194,7 @@ class LensDust:
     opacity: np.ndarray
     aperture_radius_px: float
     scatter: float = 0.0
+    dirt: int = 0
 
     def __post_init__(self) -> None:
         shape = tuple(int(s) for s in self.shape)
@@ -200,6 +224,11 @@ class LensDust:
         object.__setattr__(self, "radii_px", radii)
         object.__setattr__(self, "opacity", opacity)
         object.__setattr__(self, "aperture_radius_px", a)
+        if not (isinstance(self.dirt, int | np.integer) and 0 <= self.dirt <= n):
+            raise ValueError(
+                f"dirt must be a whole number of particles in [0, {n}], got {self.dirt!r}"
+            )
+        object.__setattr__(self, "dirt", int(self.dirt))
 
     @classmethod
     def sample(
@@ -227,34 +256,43 @@ class LensDust:
             scatter=spec.scatter,
         )
 
-    @functools.cached_property
-    def _attenuation(self) -> np.ndarray:
-        height, width = self.shape
+    def canvas(self) -> tuple[tuple[int, int], int]:
+        """The lens plane's canvas the particles are drawn on: its (h, w), the image padded
+        by the aperture disk's reach ``pad`` on every side, and ``pad``, px."""
+        pad = disk_kernel(self.aperture_radius_px).shape[0] // 2
+        return (self.shape[0] + 2 * pad, self.shape[1] + 2 * pad), pad
+
+    def own_parts(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """The lens's own dust (every particle but the ``dirt``): its log-transmission on
+        the :meth:`canvas`, (h, w) float64 (None when no particle reaches the image), and
+        its attenuation before it is floored and clipped, (H, W) float64."""
+        own = len(self.radii_px) - self.dirt
         kernel = disk_kernel(self.aperture_radius_px)
-        pad = kernel.shape[0] // 2
-        canvas = (height + 2 * pad, width + 2 * pad)
-        centers = self.centers_px + pad
+        canvas, pad = self.canvas()
+        centers = self.centers_px[:own] + pad
+        radii, opacity = self.radii_px[:own], self.opacity[:own]
         # Only particles whose disk touches the canvas can reach the image.
-        reach = self.radii_px + 1.0
+        reach = radii + 1.0
         near = (
             (centers[:, 0] > -reach)
             & (centers[:, 0] < canvas[1] - 1 + reach)
             & (centers[:, 1] > -reach)
             & (centers[:, 1] < canvas[0] - 1 + reach)
-            & (self.opacity > 0.0)
+            & (opacity > 0.0)
         )
         if not near.any():
-            out = np.zeros(self.shape, dtype=np.float32)
-        else:
-            log_t = _rasterise_log_transmission(
-                canvas, centers[near], self.radii_px[near], self.opacity[near]
-            )
-            mask = -np.expm1(log_t)  # 1 − Π(1 − α_i cov_i): overlapping dust compounds
-            att = fftconvolve(mask, kernel, mode="valid")
-            att[att < _ATTENUATION_FLOOR] = 0.0
-            out = np.clip(att, 0.0, 1.0).astype(np.float32)
-        out.setflags(write=False)
-        return out
+            return None, np.zeros(self.shape)
+        log_t = _rasterise_log_transmission(canvas, centers[near], radii[near], opacity[near])
+        mask = -np.expm1(log_t)  # 1 − Π(1 − α_i cov_i): overlapping dust compounds
+        return log_t, fftconvolve(mask, kernel, mode="valid")
+
+    @functools.cached_property
+    def _attenuation(self) -> np.ndarray:
+        if self.dirt:
+            layer = DirtLayer(self)
+            layer.add(self.centers_px[-self.dirt :], self.radii_px[-self.dirt :])
+            return layer.attenuation()
+        return _finished(self.own_parts()[1])
 
     def attenuation(self) -> np.ndarray:
         """(H, W) float32 attenuation A in [0, 1]: the share of each pixel's light the dust
@@ -386,9 +424,12 @@ def dirty_lens(
             opacity=opacity,
             aperture_radius_px=0.5 * spec.aperture_mm * scale,
             scatter=spec.scatter,
+            dirt=len(radii),
         )
     if base.shape != (height, width):
         raise ValueError(f"base lens is {base.shape}, the dirt's image is {(height, width)}")
+    if base.dirt:
+        raise ValueError("base must be a lens's own dust, without dirt")
     return LensDust(
         shape=base.shape,
         centers_px=np.concatenate([base.centers_px, centres]),
@@ -396,7 +437,135 @@ def dirty_lens(
         opacity=np.concatenate([base.opacity, opacity]),
         aperture_radius_px=base.aperture_radius_px,
         scatter=base.scatter,
+        dirt=len(radii),
     )
+
+
+class DirtLayer:
+    """The attenuation of one lens as dirt particles are added to it, kept up to date
+    rather than recomputed (:mod:`sensors.dirt_kernel`): the attenuation after n
+    particles is the same bytes whether they were added at once or a few at a time, and
+    the same as :meth:`LensDust.attenuation` of the lens with those n as its ``dirt``.
+
+    The lens's own dust is convolved once (:meth:`LensDust.own_parts`); the dirt adds to
+    the opacity where the own dust lets light through (the two compound as any
+    overlapping particles do), and that addition is convolved with the aperture disk in
+    fixed point. Dirt particles all have the opacity of the lens's dust spec.
+    """
+
+    def __init__(self, lens: LensDust) -> None:
+        """``lens``: the lens the dirt lands on; its ``dirt`` particles, if any, are not
+        part of it here (add them)."""
+        self.shape = lens.shape
+        self.opacity = float(lens.opacity[-1]) if lens.dirt else None
+        self._lens = lens
+        canvas, self._pad = lens.canvas()
+        log_own, self._own = lens.own_parts()
+        self._transmission = np.ones(canvas) if log_own is None else np.exp(log_own)
+        coverage = disk_coverage(lens.aperture_radius_px)
+        self._scale = 1.0 / (OPACITY_UNITS * float(coverage.sum()))
+        whole = coverage == 1.0
+        rows = coverage.shape[0]
+        self._run_lo = np.full(rows, 1, dtype=np.int64)
+        self._run_hi = np.zeros(rows, dtype=np.int64)
+        part_j, part_c, part_start = [], [], [0]
+        for i in range(rows):
+            cols = np.flatnonzero(whole[i])
+            if cols.size:
+                self._run_lo[i], self._run_hi[i] = cols[0], cols[-1]
+            partial = np.flatnonzero((coverage[i] > 0.0) & ~whole[i])
+            part_j.extend(partial.tolist())
+            part_c.extend(coverage[i, partial].tolist())
+            part_start.append(len(part_j))
+        self._part_j = np.array(part_j, dtype=np.int64)
+        self._part_c = np.array(part_c, dtype=np.float64)
+        self._part_start = np.array(part_start, dtype=np.int64)
+        self._log_t = np.zeros(canvas)
+        self._touched = np.zeros(canvas, dtype=np.bool_)
+        self._share = np.zeros(canvas, dtype=np.int64)
+        height, width = self.shape
+        self._runs = np.zeros((height, width + 1), dtype=np.int64)
+        self._parts = np.zeros((height, width), dtype=np.int64)
+        self.count = 0
+
+    def add(
+        self, centres_px: np.ndarray, radii_px: np.ndarray, opacity: float | None = None
+    ) -> None:
+        """Adds dirt particles after those already added: centres (n, 2) and radii (n,)
+        float64 image px (as :func:`dirt_particles` gives them), of opacity ``opacity``
+        (default: the lens's dirt's, else its dust's)."""
+        centres = np.ascontiguousarray(centres_px, dtype=np.float64).reshape(-1, 2)
+        radii = np.ascontiguousarray(radii_px, dtype=np.float64).reshape(-1)
+        if radii.shape != (centres.shape[0],) or not (
+            np.all(np.isfinite(centres)) and np.all(np.isfinite(radii) & (radii >= 0.0))
+        ):
+            raise ValueError("dirt particles need finite (n, 2) centres and (n,) radii >= 0 px")
+        if opacity is None:
+            opacity = self.opacity if self.opacity is not None else float(self._lens.opacity[0])
+        add_particles(
+            self._log_t,
+            self._touched,
+            centres + self._pad,
+            radii,
+            np.full(len(radii), float(opacity)),
+            _MAX_OPACITY,
+        )
+        rescatter(
+            self._transmission,
+            self._log_t,
+            self._touched,
+            self._share,
+            self._run_lo,
+            self._run_hi,
+            self._part_start,
+            self._part_j,
+            self._part_c,
+            self._runs,
+            self._parts,
+        )
+        self.count += len(radii)
+
+    def attenuation(self) -> np.ndarray:
+        """(H, W) float32 read-only attenuation in [0, 1] of the lens with the dirt added
+        so far."""
+        dirt = np.cumsum(self._runs[:, :-1], axis=1)
+        dirt += self._parts
+        return _finished(self._own + dirt * self._scale)
+
+
+class GatheringLens:
+    """One lens gathering dirt over a run: :meth:`at` gives the lens with the first
+    ``count`` particles of its dirt sequence, extending one :class:`DirtLayer` while the
+    count grows (the bytes of :func:`dirty_lens`, at a fraction of the cost)."""
+
+    def __init__(
+        self,
+        base: LensDust | None,
+        spec: LensDustSpec,
+        shape: tuple[int, int],
+        seed: np.random.SeedSequence,
+    ) -> None:
+        self.base, self._spec, self._shape, self._seed = base, spec, shape, seed
+        self._layer: DirtLayer | None = None
+        self._last: LensDust | None = None
+
+    def at(self, count: int) -> LensDust | None:
+        """The lens with ``count`` dirt particles (``base`` itself at 0)."""
+        lens = dirty_lens(self.base, self._spec, self._shape, count, self._seed)
+        if lens is None or lens.dirt == 0:
+            return lens
+        if self._last is not None and self._last.dirt == lens.dirt:
+            return self._last
+        if self._layer is None or self._layer.count > lens.dirt:
+            self._layer = DirtLayer(lens)
+        done = self._layer.count
+        self._layer.add(
+            lens.centers_px[len(lens.radii_px) - lens.dirt + done :],
+            lens.radii_px[len(lens.radii_px) - lens.dirt + done :],
+        )
+        object.__setattr__(lens, "_attenuation", self._layer.attenuation())
+        self._last = lens
+        return lens
 
 
 def combine_velocity_world_mps(world: WorldState) -> np.ndarray:

@@ -18,6 +18,7 @@ from scenes.world import Timeline
 from sensors.lens_dust import (
     DIRT_BLOCK_PARTICLES,
     MAX_LENS_DIRT_PARTICLES,
+    GatheringLens,
     LensDust,
     camera_dust_dose,
     combine_velocity_world_mps,
@@ -157,3 +158,43 @@ def test_a_camera_riding_the_combine_gathers_dirt_as_the_dust_rises() -> None:
     assert camera_dust_dose(still, position) == 0.0
     np.testing.assert_array_equal(combine_velocity_world_mps(still), np.zeros(3))
     assert isinstance(world.plume, DustPlume)
+
+
+def test_the_dirt_layer_is_the_fft_convolution_of_the_same_particles() -> None:
+    """Dirt's attenuation (fixed-point scatter of the aperture disk, sensors/dirt_kernel.py)
+    against the FFT convolution of the same particles as the lens's own dust: within
+    float32 rounding, with big and small particles, near the edges and overlapping."""
+    spec = dataclasses.replace(SPEC, size_mm=0.6, size_spread=0.8)
+    base = LensDust.sample(spec, SHAPE, np.random.default_rng(5))
+    lens = dirty_lens(base, spec, SHAPE, 400, SEED)
+    assert lens is not None
+    assert lens.dirt == 400
+    assert lens.radii_px.min() < 1.0 < lens.radii_px.max()
+    fft = dataclasses.replace(lens, dirt=0).attenuation()
+    layer = lens.attenuation()
+    assert fft.max() > 0.5
+    np.testing.assert_allclose(layer, fft, rtol=0.0, atol=2e-6)
+
+
+def test_dirt_added_a_few_at_a_time_is_the_same_bytes_as_at_once() -> None:
+    base = LensDust.sample(SPEC, SHAPE, np.random.default_rng(3))
+    once = dirty_lens(base, SPEC, SHAPE, 900, SEED)
+    assert once is not None
+    gathering = GatheringLens(base, SPEC, SHAPE, SEED)
+    for count in (0, 1, 2, 50, 51, 400, 900):
+        lens = gathering.at(count)
+        scratch = dirty_lens(base, SPEC, SHAPE, count, SEED)
+        assert lens is not None
+        assert scratch is not None
+        assert lens.attenuation().tobytes() == scratch.attenuation().tobytes()
+    assert gathering.at(900).attenuation().tobytes() == once.attenuation().tobytes()  # type: ignore[union-attr]
+    # Fewer than before (a capture discarded and redone): the same bytes again.
+    assert (
+        gathering.at(51).attenuation().tobytes()
+        == dirty_lens(  # type: ignore[union-attr]
+            base, SPEC, SHAPE, 51, SEED
+        )
+        .attenuation()
+        .tobytes()
+    )  # type: ignore[union-attr]
+    assert gathering.at(0) is base
