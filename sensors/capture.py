@@ -401,19 +401,35 @@ class StereoCapturer:
             else float(imaging.exposure.exposure_s)
             for i in range(len(cameras))
         ]
+        # Each view is formed at its exposure time, fixed.
+        formed_specs = [
+            dataclasses.replace(
+                imaging,
+                exposure=dataclasses.replace(imaging.exposure, mode="fixed", exposure_s=e),
+            )
+            for e in exposures
+        ]
         if velocity:
+            # Only the pixels each view forms are blurred (each has the value it has in
+            # the whole image's blur).
             radiance = [
-                self._velocity(world, i, cameras[i], centre[i], exposures[i])
+                self._velocity(
+                    world,
+                    i,
+                    cameras[i],
+                    centre[i],
+                    exposures[i],
+                    radiance_needed(formed_specs[i], self.shape, window, rois[i], rain is not None),
+                )
                 for i in range(len(cameras))
             ]
         else:
             radiance = self._subframes(world, exposures)
         images, windows = [], []
         for i in range(len(cameras)):
-            exposure = dataclasses.replace(imaging.exposure, mode="fixed", exposure_s=exposures[i])
             formed = form_image(
                 radiance[i],
-                dataclasses.replace(imaging, exposure=exposure),
+                formed_specs[i],
                 rng,
                 roi_mask=rois[i],
                 sun_radiance_in_view=suns[i],
@@ -459,9 +475,11 @@ class StereoCapturer:
         camera: PinholeCamera,
         rendered: dict[str, np.ndarray],
         exposure_s: float,
+        region: tuple[slice, slice] | None,
     ) -> np.ndarray:
         """The ``velocity`` blur of ``view`` (``camera`` in ``world``, its render
-        ``rendered``) over ``exposure_s``."""
+        ``rendered``) over ``exposure_s``, of the pixels of ``region`` (None = all; the
+        others are 0)."""
         ends = []
         for dt_s in (-0.5 * exposure_s, 0.5 * exposure_s):
             moved = world_after(world, dt_s)
@@ -475,6 +493,7 @@ class StereoCapturer:
             ends[0],
             ends[1],
             self.spec.imaging.motion_blur.taps,
+            region,
         )
 
     def _subframes(self, world: WorldState, exposures: list[float]) -> list[np.ndarray]:

@@ -505,15 +505,16 @@ def _velocity_kernel(
     moves: np.ndarray,
     k_to: np.ndarray,
     taps: int,
+    region: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """:func:`_motion_kernel` and :func:`_blur_kernel` in one pass (no image of motion in
-    between; the same values)."""
-    h, w = depth.shape
+    between; the same values), for the pixels of rows ``region[0]:region[1]`` and columns
+    ``region[2]:region[3]`` (the others are left as they are)."""
     fx, fy, cx, cy, skew = k_at[0], k_at[1], k_at[2], k_at[3], k_at[4]
-    for v in numba.prange(h):
+    for v in numba.prange(region[0], region[1]):
         y = (v - cy) / fy
-        for u in range(w):
+        for u in range(region[2], region[3]):
             x = (u - cx - skew * y) / fx
             d, label = depth[v, u], labels[v, u]
             u0, v0 = _end_point(moves, k_to, 0, d, label, x, y, u, v)
@@ -529,21 +530,32 @@ def velocity_blur(
     start: MotionFrame,
     end: MotionFrame,
     taps: int,
+    region: tuple[slice, slice] | None = None,
 ) -> np.ndarray:
     """The ``velocity`` method: one render's linear radiance blurred along each pixel's
     image motion over the exposure (:func:`image_motion`, then :func:`blur_along` in
     ``taps`` samples; approximations in the module docstring). ``radiance`` (H, W, 3),
     ``depth_m`` (H, W) and ``labels`` (H, W) are of the render of ``at``; ``start`` and
-    ``end`` are the camera and bodies at the exposure's start and end. Returns (H, W, 3)
-    float32, bit for bit :func:`blur_along` of :func:`image_motion`, in one pass."""
+    ``end`` are the camera and bodies at the exposure's start and end. ``region``:
+    (rows, columns) slices of the pixels to blur (None = all), the others are 0. Returns
+    (H, W, 3) float32, bit for bit :func:`blur_along` of :func:`image_motion` (in the
+    region), in one pass."""
     depth, ids, k_at, moves, k_to = _motion_inputs(depth_m, labels, at, start, end)
     arr = _carried(radiance)
     if arr.shape[:2] != depth.shape:
         raise ValueError(
             f"radiance must have the image size of depth_m {depth.shape}, got {arr.shape[:2]}"
         )
-    out = np.empty_like(arr)
-    _velocity_kernel(arr, depth, ids, k_at, moves, k_to, _check_taps(taps), out)
+    if region is None:
+        out = np.empty_like(arr)
+        bounds = np.array([0, depth.shape[0], 0, depth.shape[1]], dtype=np.int64)
+    else:
+        rows, cols = (range(*r.indices(n))[::1] for r, n in zip(region, depth.shape, strict=True))
+        if rows.step != 1 or cols.step != 1 or not rows or not cols:
+            raise ValueError(f"region must be two non-empty slices of step 1, got {region!r}")
+        out = np.zeros_like(arr)
+        bounds = np.array([rows.start, rows.stop, cols.start, cols.stop], dtype=np.int64)
+    _velocity_kernel(arr, depth, ids, k_at, moves, k_to, _check_taps(taps), bounds, out)
     return out
 
 

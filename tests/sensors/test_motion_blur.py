@@ -343,6 +343,23 @@ def test_velocity_blur_is_blur_along_of_image_motion() -> None:
     )
 
 
+def test_a_region_of_the_velocity_blur_is_the_whole_blurs_pixels() -> None:
+    rng = np.random.default_rng(6)
+    at, start, end = _sliding_plane(_plane_shift_m(7.3))
+    depth = rng.uniform(2.0, 6.0, (PLANE_H_PX, PLANE_W_PX)).astype(np.float32)
+    radiance = rng.random((PLANE_H_PX, PLANE_W_PX, 3), dtype=np.float32)
+    labels = _labels(Label.CROP)
+    whole = velocity_blur(radiance, depth, labels, at, start, end, 9)
+    region = (slice(1, PLANE_H_PX - 1), slice(11, 40))
+    part = velocity_blur(radiance, depth, labels, at, start, end, 9, region)
+    np.testing.assert_array_equal(part[region], whole[region])
+    outside = np.ones(part.shape[:2], dtype=bool)
+    outside[region] = False
+    assert not part[outside].any()
+    with pytest.raises(ValueError, match="region must be"):
+        velocity_blur(radiance, depth, labels, at, start, end, 9, (slice(5, 5), slice(0, 9)))
+
+
 def test_body_poses_follow_each_labels_body() -> None:
     world = scenes.load_scenario("default").world_at(0.0)
     poses = body_poses(world)
