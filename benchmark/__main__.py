@@ -61,6 +61,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "ms per stereo pair: rendering, image formation and lens effects",
     ),
     "dataset": ("benchmark.dataset", "dataset frames/s on 1 and 2 local workers and 2 Ray workers"),
+    "cli": (
+        "benchmark.cli",
+        "wall time of grainsim --help, presets and validate FILE (best and median of runs)",
+    ),
     "realism": (
         "benchmark.realism",
         "field world ablation on field_dust (cost per stereo pair, IPM MAE, coverage, "

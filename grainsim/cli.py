@@ -1,4 +1,10 @@
-"""``grainsim`` command line."""
+"""``grainsim`` command line.
+
+The command line answers at once: building the parser imports no scenario code, renderer,
+numba kernel or control library. The commands of :data:`COMMAND_MODULES` are listed by
+name and help line; only the module of the command being run is imported and adds its
+options, and every command imports what it computes with inside its function.
+"""
 
 from __future__ import annotations
 
@@ -10,21 +16,36 @@ from collections.abc import Sequence
 from grainsim import report
 from grainsim.cli_args import options, output_dir, rerun_file
 from grainsim.errors import EXIT_BAD_INPUT, InputError, UsageError, shown
-from scenes import ScenarioError, load_scenario
-from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
 
-#: Modules that add a command each: ``add_parser(subparsers)`` registers it and sets
-#: ``func`` (imported when the parser is built; heavy imports stay inside the commands).
-COMMAND_MODULES: tuple[str, ...] = (
-    "grainsim.evaluate_job",
-    "grainsim.dataset_job",
-    "grainsim.loop_job",
-    "grainsim.score_job",
-    "grainsim.placement_job",
-)
+#: Commands defined in their own module, name → (module, help line). The module's
+#: ``add_parser(subparsers)`` registers the command with the same help line and sets
+#: ``func``; it is imported only when its command runs (or :func:`build_parser` is asked
+#: for every command), since importing it loads the scenario code and what the command
+#: computes with.
+COMMAND_MODULES: dict[str, tuple[str, str]] = {
+    "evaluate-frames": (
+        "grainsim.evaluate_job",
+        "score the reference IPM and the LiDAR pipeline frame by frame",
+    ),
+    "dataset": (
+        "grainsim.dataset_job",
+        "labelled stereo/LiDAR frames sampled across a scenario's unload",
+    ),
+    "loop": ("grainsim.loop_job", "run the closed unloading loop with a perception source"),
+    "score": (
+        "grainsim.score_job",
+        "score a user's IPM prediction files against a grainsim dataset",
+    ),
+    "placement": (
+        "grainsim.placement_job",
+        "camera placement study: candidate mounts ranked by what they see of the cart",
+    ),
+}
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from scenes import load_scenario
+
     scenario = load_scenario(args.file)
     report.info(
         f"{shown(args.file)}: ok: scenario {scenario.name!r}, cart {scenario.cart.name}, "
@@ -35,6 +56,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
+    from scenes.scenario import PRESET_SECTIONS, preset_names, preset_summary
+
     rows = [("scenario", name, preset_summary(None, name)) for name in preset_names()]
     for section in PRESET_SECTIONS:
         rows += [(section, name, preset_summary(section, name)) for name in preset_names(section)]
@@ -44,6 +67,7 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from grainsim.demo import run_fill_demo, write_fill_demo
+    from scenes import load_scenario
 
     scenario = load_scenario(args.scenario)
     out = output_dir(args.out)
@@ -69,6 +93,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from grainsim.render_job import make_request, render_still, write_still
+    from scenes import load_scenario
 
     with options(t_s="--time"):
         request = make_request(load_scenario(args.scenario), args.camera, args.time)
@@ -95,7 +120,16 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_named(argv: Sequence[str]) -> str | None:
+    """The command ``argv`` runs: its first word that is not an option (the top-level
+    parser has no option that takes a value), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``grainsim`` parser. With ``argv``, only the command it runs gets its options
+    (the others are listed by name and help line, their modules not imported); without,
+    every command gets them."""
     parser = argparse.ArgumentParser(
         prog="grainsim",
         description="Synthetic perception data and IPM evaluation for automatic grain unloading.",
@@ -117,17 +151,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--rerun", default=None, help="also write a rerun recording (FILE.rrd)")
     p.set_defaults(func=_cmd_render)
-    for module in COMMAND_MODULES:
-        importlib.import_module(module).add_parser(sub)
+    running = None if argv is None else _command_named(argv)
+    for name, (module, help_line) in COMMAND_MODULES.items():
+        if argv is None or name == running:
+            importlib.import_module(module).add_parser(sub)
+        else:
+            sub.add_parser(name, help=help_line)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``grainsim`` console script; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(words).parse_args(words)
     try:
         return int(args.func(args))
-    except (ScenarioError, UsageError, InputError) as exc:
+    except (UsageError, InputError) as exc:
+        report.error(str(exc))
+        return EXIT_BAD_INPUT
+    except ValueError as exc:
+        from scenes.scenario import ScenarioError  # loaded already by the code that raised
+
+        if not isinstance(exc, ScenarioError):
+            raise
         report.error(str(exc))
         return EXIT_BAD_INPUT
 
