@@ -29,6 +29,7 @@ from grainsim.scoring import (
     Problem,
     Scores,
     frame_id,
+    interpolate_background,
     open_dataset,
     score_disparity,
     score_frame,
@@ -52,6 +53,7 @@ __all__ = [
     "Scores",
     "add_parser",
     "frame_id",
+    "interpolate_background",
     "open_dataset",
     "read_disparity_prediction",
     "read_ipm_prediction",
@@ -135,8 +137,10 @@ def _cmd(args: argparse.Namespace) -> int:
             ("share over 15 cm", _fmt(m["share_over_15cm"], 100, " %")),
             (f"Eq. 6.11 MAE cm (p={args.p}, q={args.q})", _fmt(m["neighbourhood_mae_m"], 100)),
             ("frames with disparity", o["disparity_pooled"]["frames"]),
-            ("D1-all (pooled)", _fmt(d["d1"], 100, " %")),
-            ("bad-2 (pooled)", _fmt(d["bad2"], 100, " %")),
+            ("D1-all (pooled, KITTI: missing interpolated)", _fmt(d["d1"], 100, " %")),
+            ("disparity density", _fmt(d["density"], 100, " %")),
+            ("D1 over estimated pixels", _fmt(d["d1_estimated"], 100, " %")),
+            ("bad-2 over estimated pixels", _fmt(d["bad2"], 100, " %")),
         ],
     )
     for path in scores.write(out):
@@ -154,7 +158,8 @@ def add_parser(sub: Any) -> None:
             "ipm_eval.IPMOutput.to_npz / to_json write them; <frame_id> is the frame's "
             "folder name under DIR/frames, e.g. 000000), optionally with a disparity "
             "(<frame_id>_disparity.png, KITTI uint16, or .npy, float px), against the "
-            "dataset's ground truth. See grainsim.score_job for the format."
+            "dataset's ground truth; `python -m pydoc grainsim.scoring` describes the files "
+            "and every figure."
         ),
     )
     p.add_argument("--dataset", required=True, metavar="DIR", help="a grainsim dataset folder")

@@ -65,8 +65,28 @@ Per frame (:func:`ipm_eval.heightmap_errors` against the dataset's IPM grid): MA
 RMSE, NMAD, coverage, share of cells with |error| > 15 cm; the Eq. 6.11 neighbourhood
 MAE in a (2p+1) × (2q+1) window around the *true* impact cell (when the frame has one);
 the distance between the predicted and the true impact cell, cells; and, when a disparity
-is supplied, KITTI D1 and Middlebury bad-2 over all valid ground-truth pixels (``all``)
-and over the grain pixels (``grain``, from ``labels_legend.json``). A frame is
+is supplied, its figures over all valid ground-truth pixels (``all``) and over the grain
+pixels (``grain``, from ``labels_legend.json``):
+
+``d1``
+    KITTI's D1-all, the headline: the missing estimates are first filled by the KITTI
+    devkit's background interpolation (:func:`interpolate_background`), then a pixel is
+    an outlier when |d_est − d_gt| > 3 px and > 5 % of d_gt, counted over *every* valid
+    ground-truth pixel (``n_outliers`` / ``n_gt``). A pixel the interpolation leaves
+    empty (in a row without an estimate between two rows with one, or anywhere in an
+    image without an estimate) counts as an outlier.
+``density``
+    The share of valid ground-truth pixels that have an estimate of their own, before
+    interpolation (``n_estimated`` / ``n_gt``); KITTI reports it beside D1.
+``d1_estimated``
+    D1 over estimated pixels: the outliers among the pixels with an estimate of their
+    own (``n_outliers_estimated`` / ``n_estimated``), no interpolation.
+``d1_with_missing``
+    Every missing estimate counted as an outlier, no interpolation.
+``epe_px``, ``bad2``
+    Mean |d_est − d_gt| and Middlebury bad-2 over estimated pixels.
+
+A frame is
 *confidently wrong* when it is ``active`` and its MAE is over 15 cm
 (:func:`ipm_eval.metrics.confidently_wrong`, the verdict ``grainsim evaluate-frames`` gives
 too: an MAE of exactly three 5 cm steps is not over).
@@ -74,9 +94,9 @@ too: an MAE of exactly three 5 cm steps is not over).
 Overall: the mean of each heightmap figure over the ``active`` frames (frames with no seen
 cell have no MAE and are left out of the error means, not of the coverage mean); the
 ``not_ready`` rate over the frames with a readable IPM file; the confidently-wrong rate
-over the same frames (as ``grainsim evaluate-frames``: active and wrong, per frame); D1
-and bad-2 pooled the KITTI devkit's way (outlier and pixel
-counts summed over every frame with a disparity, then divided).
+over the same frames (as ``grainsim evaluate-frames``: active and wrong, per frame); the
+disparity figures pooled the KITTI devkit's way (outlier and pixel counts summed over every
+frame with a disparity, then divided).
 
 Output: ``FILE`` (default ``PRED_DIR/scores.json``) holds the overall figures, the problem
 list and the per-frame table; ``FILE`` with suffix ``.csv`` holds the per-frame table
@@ -137,6 +157,7 @@ __all__ = [
     "Problem",
     "Scores",
     "frame_id",
+    "interpolate_background",
     "open_dataset",
     "read_disparity_prediction",
     "read_ipm_prediction",
@@ -153,8 +174,8 @@ DEFAULT_OUT_NAME = "scores.json"
 #: Disparity regions scored: every valid ground-truth pixel, and the grain pixels.
 DISPARITY_REGIONS = ("all", "grain")
 #: Disparity figures per region (shares, px, then the counts pooled over frames).
-_DISPARITY_FIGURES = ("d1", "d1_with_missing", "density", "epe_px", "bad2")
-_DISPARITY_COUNTS = ("n_gt", "n_estimated", "n_outliers", "n_bad2")
+_DISPARITY_FIGURES = ("d1", "density", "d1_estimated", "d1_with_missing", "epe_px", "bad2")
+_DISPARITY_COUNTS = ("n_gt", "n_estimated", "n_outliers", "n_outliers_estimated", "n_bad2")
 
 #: The per-frame table's columns, in order (the CSV header).
 FRAME_COLUMNS: tuple[str, ...] = (
@@ -335,33 +356,73 @@ def score_frame(
     return row
 
 
+def interpolate_background(disparity_px: np.ndarray) -> np.ndarray:
+    """The disparity with its missing estimates filled as the KITTI stereo devkit fills
+    them before scoring (its background interpolation).
+
+    disparity_px: (H, W) float, px; NaN, ±inf or negative = no estimate. Returns (H, W)
+    float64, px: every estimate kept; in each row, a run of missing pixels with an estimate
+    on both sides takes the smaller of those two disparities (the farther surface, since
+    a hole in a disparity map is mostly background seen past an occluding edge), and the
+    missing pixels before a row's first estimate or after its last take that estimate.
+    Rows without any estimate then take, column by column, the nearest filled row above
+    the image's first filled row or below its last; a row without an estimate between two
+    filled rows stays NaN, as does every pixel of an image without an estimate.
+    """
+    d = np.array(disparity_px, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f"disparity_px must be an (H, W) array, got shape {d.shape}")
+    h, w = d.shape
+    has = np.isfinite(d) & (np.nan_to_num(d, nan=-1.0) >= 0)
+    d[~has] = np.nan
+    if not has.any():
+        return d
+    columns = np.broadcast_to(np.arange(w), (h, w))
+    rows = np.arange(h)[:, None]
+    before = np.maximum.accumulate(np.where(has, columns, -1), axis=1)
+    after = np.minimum.accumulate(np.where(has, columns, w)[:, ::-1], axis=1)[:, ::-1]
+    left = np.where(before >= 0, d[rows, np.clip(before, 0, w - 1)], np.nan)
+    right = np.where(after < w, d[rows, np.clip(after, 0, w - 1)], np.nan)
+    filled = np.where(has, d, np.fmin(left, right))
+    row_filled = np.flatnonzero(has.any(axis=1))
+    first, last = int(row_filled[0]), int(row_filled[-1])
+    filled[:first] = filled[first]
+    filled[last + 1 :] = filled[last]
+    return filled
+
+
 def score_disparity(
     disparity_px: np.ndarray, truth_px: np.ndarray, grain: np.ndarray
 ) -> dict[str, Any]:
-    """D1 and bad-2 of one frame, over all valid ground-truth pixels and the grain ones.
+    """The disparity figures of one frame (see the module docstring), over all valid
+    ground-truth pixels and the grain ones.
 
     disparity_px: (H, W) float predicted disparity, px, NaN = no estimate. truth_px: (H, W)
     float32 ground truth, px, NaN = invalid. grain: (H, W) bool, grain pixels.
     """
     from ipm_eval.metrics.errors import bad_n, d1_all
 
+    filled = interpolate_background(disparity_px)
     out: dict[str, Any] = {}
     for region in DISPARITY_REGIONS:
         valid = np.isfinite(truth_px) & (np.nan_to_num(truth_px, nan=0.0) > 0)
         if region == "grain":
             valid &= grain
-        d1 = d1_all(disparity_px, truth_px, valid)
+        own = d1_all(disparity_px, truth_px, valid)
+        kitti = d1_all(filled, truth_px, valid)
         bad = bad_n(disparity_px, truth_px, valid, BAD_N_THRESHOLD_PX)
         out.update(
             {
-                f"{region}_d1": d1.d1,
-                f"{region}_d1_with_missing": d1.d1_with_missing,
-                f"{region}_density": d1.density,
-                f"{region}_epe_px": d1.epe_px,
+                f"{region}_d1": kitti.d1_with_missing,
+                f"{region}_density": own.density,
+                f"{region}_d1_estimated": own.d1,
+                f"{region}_d1_with_missing": own.d1_with_missing,
+                f"{region}_epe_px": own.epe_px,
                 f"{region}_bad2": bad.bad,
-                f"{region}_n_gt": d1.n_gt,
-                f"{region}_n_estimated": d1.n_estimated,
-                f"{region}_n_outliers": d1.n_outliers,
+                f"{region}_n_gt": own.n_gt,
+                f"{region}_n_estimated": own.n_estimated,
+                f"{region}_n_outliers": kitti.n_outliers + kitti.n_gt - kitti.n_estimated,
+                f"{region}_n_outliers_estimated": own.n_outliers,
                 f"{region}_n_bad2": bad.n_bad,
             }
         )
@@ -526,9 +587,8 @@ def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> 
     with_disp = [r for r in frames if r["disparity"] == "ok"]
     disparity: dict[str, Any] = {"frames": len(with_disp)}
     for region in DISPARITY_REGIONS:
-        n_gt, n_est, n_out, n_bad = (
-            sum(int(r[f"{region}_{c}"]) for r in with_disp)
-            for c in ("n_gt", "n_estimated", "n_outliers", "n_bad2")
+        n_gt, n_est, n_out, n_out_est, n_bad = (
+            sum(int(r[f"{region}_{c}"]) for r in with_disp) for c in _DISPARITY_COUNTS
         )
         err_sum = sum(
             r[f"{region}_epe_px"] * r[f"{region}_n_estimated"]
@@ -536,14 +596,16 @@ def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> 
             if r[f"{region}_n_estimated"]
         )
         disparity[region] = {
-            "d1": _share(n_out, n_est),
-            "d1_with_missing": _share(n_out + n_gt - n_est, n_gt),
+            "d1": _share(n_out, n_gt),
             "density": _share(n_est, n_gt) if n_gt else 0.0,
+            "d1_estimated": _share(n_out_est, n_est),
+            "d1_with_missing": _share(n_out_est + n_gt - n_est, n_gt),
             "epe_px": _share(err_sum, n_est),
             "bad2": _share(n_bad, n_est),
             "n_gt": n_gt,
             "n_estimated": n_est,
             "n_outliers": n_out,
+            "n_outliers_estimated": n_out_est,
             "n_bad2": n_bad,
         }
 

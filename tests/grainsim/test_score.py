@@ -252,16 +252,22 @@ def test_d1_and_bad2_pool_counts_over_frames_as_kitti_does(dataset, frames, tmp_
     r0, r1, r2 = doc["frames"]
     n_gt0, n_gt1 = int(ok.sum()), int(np.isfinite(frames[1].stereo["ipm"].disparity_px).sum())
     assert (r0["all_n_gt"], r0["all_n_estimated"]) == (n_gt0, n_gt0 - gone.size)
-    assert (r0["all_n_outliers"], r0["all_n_bad2"]) == (far.size, far.size)
-    assert r0["all_d1"] == far.size / (n_gt0 - gone.size)
+    assert (r0["all_n_outliers_estimated"], r0["all_n_bad2"]) == (far.size, far.size)
+    assert r0["all_d1_estimated"] == far.size / (n_gt0 - gone.size)
     assert r0["all_d1_with_missing"] == (far.size + gone.size) / n_gt0
+    filled = grainsim.scoring.interpolate_background(disp0.reshape(truth0.shape))[ok]
+    err = np.abs(filled - truth0[ok])
+    n_out0 = int(np.count_nonzero((err > 3.0) & (err > 0.05 * truth0[ok])))
+    assert far.size <= r0["all_n_outliers"] == n_out0 <= far.size + gone.size
+    assert r0["all_d1"] == n_out0 / n_gt0
     assert r0["all_epe_px"] == pytest.approx((4 * far.size + near.size) / (n_gt0 - gone.size))
     assert (r1["all_d1"], r1["all_n_gt"], r1["disparity"]) == (0, n_gt1, "ok")
     assert (r2["disparity"], r2["all_d1"]) == ("none", None)
     pooled = doc["overall"]["disparity_pooled"]
     assert pooled["frames"] == 2
     n_est = n_gt0 - gone.size + n_gt1
-    assert pooled["all"]["d1"] == far.size / n_est
+    assert pooled["all"]["d1_estimated"] == far.size / n_est
+    assert pooled["all"]["d1"] == n_out0 / (n_gt0 + n_gt1)
     assert pooled["all"]["bad2"] == far.size / n_est
     assert pooled["all"]["density"] == n_est / (n_gt0 + n_gt1)
     assert pooled["all"]["d1"] != pytest.approx((r0["all_d1"] + r1["all_d1"]) / 2)
@@ -270,7 +276,7 @@ def test_d1_and_bad2_pool_counts_over_frames_as_kitti_does(dataset, frames, tmp_
     grain0 = ok & (frames[0].stereo["ipm"].labels == grain_id)
     assert r0["grain_n_gt"] == int(grain0.sum()) > 0
     in_grain = grain0.ravel()
-    assert r0["grain_n_outliers"] == int(in_grain[far].sum())
+    assert r0["grain_n_outliers_estimated"] == int(in_grain[far].sum())
 
 
 CORRUPTIONS = {
