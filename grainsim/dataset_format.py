@@ -55,7 +55,7 @@ DATASET_FORMAT = "grainsim.dataset"
 DATASET_VERSION = 1
 #: Format tag and version of the scores file ``grainsim score`` writes.
 SCORES_FORMAT = "grainsim.scores"
-SCORES_VERSION = 1
+SCORES_VERSION = 2
 
 #: Names at the top of a dataset folder.
 DATASET_RECORD = "dataset.json"
@@ -207,3 +207,124 @@ def legend() -> dict[str, dict[str, Any]]:
 def legend_json() -> str:
     """The text of ``labels_legend.json`` (and of every label legend grainsim writes)."""
     return json.dumps(legend(), indent=2) + "\n"
+
+
+# -- what dataset.json and the card state about the geometry --------------------------------
+
+#: How the IPM grid's indices run, as ``dataset.json`` states it
+#: (:data:`scenes.heightmap.IPM_GRID_SHAPE`, :meth:`scenes.Heightmap.covering`).
+IPM_GRID_AXES = (
+    "cart frame; i along +x from the back (x = -L/2), j along +y from the near rim "
+    "(y = -W/2); origin_xy_m is the centre of cell (0, 0)"
+)
+
+
+def cart_geometry(cart: Any) -> dict[str, Any]:
+    """What rebuilds a cart's IPM grid (``dataset.json`` ``carts[name]``): the interior,
+    rim and wall of the :class:`scenes.CartSpec` ``cart`` and its IPM grid's shape, cell
+    size, cell (0, 0) centre and edges, m in the cart frame."""
+    from scenes.heightmap import IPM_GRID_SHAPE, Heightmap
+
+    grid = Heightmap.covering(cart.length_m, cart.width_m, IPM_GRID_SHAPE)
+    return {
+        "interior_length_m": cart.length_m,
+        "interior_width_m": cart.width_m,
+        "rim_z_m": cart.rim_z_m,
+        "wall_thickness_m": cart.wall_thickness_m,
+        "floor_height_m": cart.floor_height_m,
+        "ipm_grid": {
+            "shape": list(IPM_GRID_SHAPE),
+            "cell_xy_m": list(grid.cell_xy_m),
+            "origin_xy_m": list(grid.origin_xy_m),
+            "extent_m": list(grid.extent_m()),
+            "axes": IPM_GRID_AXES,
+        },
+    }
+
+
+def sensor_noise(cameras: Sequence[Any], lidars: Sequence[Any]) -> dict[str, Any]:
+    """Each sensor's noise model (``dataset.json`` ``noise``): a stereo camera's
+    :class:`scenes.NoiseSpec` fields, a LiDAR's range noise (σ = range_noise_m +
+    range_noise_per_m · range, m) and dropout probability as its preset resolves them."""
+    import dataclasses
+
+    from sensors.lidar import Lidar
+
+    out: dict[str, Any] = {c.name: dataclasses.asdict(c.imaging.noise) for c in cameras}
+    for mount in lidars:
+        spec = Lidar.from_mount_spec(mount).spec
+        out[mount.name] = {
+            "range_noise_m": spec.range_noise_m,
+            "range_noise_per_m": spec.range_noise_per_m,
+            "dropout": spec.dropout,
+        }
+    return out
+
+
+def card_files(cameras: Sequence[str], lidars: Sequence[str]) -> list[str]:
+    """The dataset card's section on the files (Markdown lines): per file its dtype,
+    units, invalid values and conventions, for a dataset of these stereo cameras and
+    LiDARs."""
+    cams = ", ".join(f"`{c}`" for c in cameras) or "none"
+    lids = ", ".join(f"`{li}`" for li in lidars) or "none"
+    return [
+        "## Files",
+        "",
+        f"Stereo cameras: {cams}; LiDARs: {lids}. `frames/NNNNNN/` (six digits) holds frame",
+        "NNNNNN; `CAM` below is a stereo camera's name, `LIDAR` a LiDAR's.",
+        "",
+        "| file | dtype, shape | units, invalid | conventions |",
+        "|---|---|---|---|",
+        "| `CAM_left.png`, `CAM_right.png` | uint8 (H, W, 3) sRGB | as the camera delivers it, "
+        "raindrops and lens dirt included | rectified pair, same intrinsics |",
+        "| `CAM_depth.npy` | float32 (H, W) | m; NaN = nothing hit | depth along the left "
+        "optical axis (camera z), not the range to the camera centre |",
+        "| `CAM_depth.png` | uint16 (H, W) | KITTI: value = depth · 256 m, 0 = invalid | "
+        "the same depth |",
+        "| `CAM_disparity.png` | uint16 (H, W) | KITTI: value = disparity · 256 px, "
+        "0 = invalid (no hit, or not seen by the right camera) | left disparity f·B/Z |",
+        "| `CAM_labels.png` | indexed 8-bit PNG (H, W) | pixel value = label id "
+        "(`labels_legend.json`) | of the left view |",
+        "| `CAM_calib.json` | JSON | intrinsics px, baseline m, `T_world_left` nested 4 × 4 | "
+        "the rectified rig |",
+        "| `CAM_calib.txt` | KITTI calib text | P0-P3 3 × 4 row-major, `Tr_velo_to_cam` "
+        "(first LiDAR → left camera) m | P3[0, 3] = −f·B, all in the left camera's frame |",
+        "| `LIDAR.pcd` | binary PCD v0.7 | x y z, range m (LiDAR frame); azimuth, elevation "
+        "rad; ring uint16; label uint8; returns only | label uses the image legend |",
+        "| `heightmap.npz` | `z` float32 (nx, ny), `valid` bool, `origin_xy_m`, `cell_xy_m` "
+        "float64 (2,) | m, cart frame; NaN where not `valid` | i along x, j along y; "
+        "`origin_xy_m` is the centre of cell (0, 0) |",
+        "| `heightmap.npz` IPM | `ipm_heights_m` float32 (32, 18), `ipm_impact_cell` "
+        "int32 (2,) | m relative to the rim (z − rim_z_m), 5 cm steps, NaN = not seen; "
+        "(−1, −1) = no impact cell | grid in `dataset.json` `carts[cart].ipm_grid` |",
+        "| `frame.json` | JSON | the frame's manifest row | poses as below |",
+        "",
+        "Conventions:",
+        "",
+        "- Poses `T_world_X` are 16 float64 in row-major order (`np.reshape(v, (4, 4))`); "
+        "`T_world_X` maps X coordinates to world coordinates, `p_world = T @ p_X`.",
+        "- World: x along the travel direction, y left, z up. Camera frames are OpenCV's "
+        "(x right, y down, z forward); a LiDAR's frame has x forward, y left, z up.",
+        "- Pixel centres sit at integer coordinates: the top-left pixel's centre is (0, 0) "
+        "and the default principal point is cx = (W − 1)/2, cy = (H − 1)/2.",
+        "- Cart frame: origin at the centre of the inner floor's footprint, z = 0 at the "
+        "lowest floor point, x forward, y left, z up; the rim is at `rim_z_m`. The cart "
+        "runs on the combine's left, so the near rim (nearest the combine) is the −y rim.",
+        "- Labels and depth are the scene's geometry: they ignore raindrops and lens dirt, "
+        "which only the images show.",
+        "- `dataset.json` holds each cart's interior, rim, wall and IPM grid (`carts`, by the "
+        "manifest's `cart` name) and each sensor's noise model (`noise`).",
+        "",
+    ]
+
+
+def geometry_record(
+    carts: Sequence[Any], cameras: Sequence[Any], lidars: Sequence[Any]
+) -> dict[str, Any]:
+    """The ``dataset.json`` fields that rebuild the IPM grid and describe the sensors'
+    noise: ``carts`` (cart name → :func:`cart_geometry`, for every cart a frame may have)
+    and ``noise`` (:func:`sensor_noise` of the recorded stereo cameras and LiDARs)."""
+    return {
+        "carts": {cart.name: cart_geometry(cart) for cart in carts},
+        "noise": sensor_noise(cameras, lidars),
+    }

@@ -32,6 +32,7 @@ from grainsim.dataset_format import (
     camera_file,
     frame_dir,
     frame_path,
+    geometry_record,
     kitti_uint16,
     label_palette,
     lidar_file,
@@ -83,6 +84,11 @@ class DatasetJob:
             "lidars": [li.name for li in self.scenario.lidars] if "lidar" in self.sensors else [],
             "lidar_method": self.lidar_method,
             "randomize": self.randomize.to_dict(),
+            **geometry_record(
+                [self.scenario.cart, *self.presets.cart.values()],
+                stereo_cameras(self.scenario) if "stereo" in self.sensors else [],
+                list(self.scenario.lidars) if "lidar" in self.sensors else [],
+            ),
         }
 
 

@@ -8,10 +8,11 @@ frames are drawn, written and resumed); the files of a dataset folder are listed
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from grainsim import report
 from grainsim.cli_args import add_executor_arguments, options
@@ -37,11 +38,15 @@ from grainsim.errors import shown
 from grainsim.randomize import load_randomize
 from scenes import load_scenario
 
+if TYPE_CHECKING:
+    from scenes import Scenario
+
 __all__ = [
     "DATASET_ENTRIES",
     "DatasetJob",
     "DatasetResult",
     "add_parser",
+    "at_resolution",
     "completed_frames",
     "output_lock",
     "plan_job",
@@ -76,13 +81,25 @@ def _threads_per_worker(workers: int, ray: str | None) -> int:
     return max(1, cores // workers)
 
 
+def at_resolution(scenario: Scenario, size: tuple[int, int] | None) -> Scenario:
+    """``scenario`` with every camera at ``size`` = (width, height) px (its field of view
+    and everything else kept); None leaves the scenario as it is."""
+    if size is None:
+        return scenario
+    w, h = size
+    cameras = tuple(dataclasses.replace(c, width_px=w, height_px=h) for c in scenario.cameras)
+    return dataclasses.replace(scenario, cameras=cameras)
+
+
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from grainsim.cli_args import executor_choice, output_dir, rerun_file
+    from grainsim.cli_args import executor_choice, mcap_file, output_dir, rerun_file, resolution
 
     workers = executor_choice(args.workers, args.ray)
     output_dir(args.out)
     rerun_file(args.rerun)
-    scenario = load_scenario(args.scenario)
+    mcap = mcap_file(args.mcap)
+    size = resolution(args.resolution)
+    scenario = at_resolution(load_scenario(args.scenario), size)
     with options(path="--randomize"):
         spec = load_randomize(args.randomize)
     sensors = (
@@ -113,6 +130,12 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if args.rerun is not None:
         rrd = write_rerun(Path(args.rerun), out)
         extra_rows.append(("rerun recording", job.frames, shown(rrd)))
+    if mcap is not None:
+        from grainsim.mcap_export import write_dataset_mcap
+
+        with options(dataset_dir="--out", out_path="--mcap"):
+            written = write_dataset_mcap(out, mcap)
+        extra_rows.append(("MCAP recording (ROS 2)", written.messages, shown(written.path)))
     report.table(
         ("wrote", "count", "path"),
         [
@@ -141,12 +164,18 @@ def add_parser(subparsers: Any) -> None:
         help="comma-separated: stereo, lidar (default: every sensor the scenario has)",
     )
     p.add_argument("--lidar-method", choices=LIDAR_METHODS, default=DEFAULT_LIDAR_METHOD)
+    p.add_argument(
+        "--resolution", default=None, help="WIDTHxHEIGHT of every camera (default: each one's)"
+    )
     add_executor_arguments(p)
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--resume", action="store_true", help="skip frames already complete")
     mode.add_argument("--overwrite", action="store_true", help="replace a dataset in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--rerun", metavar="FILE.rrd", help="also write a rerun recording of the frames")
+    p.add_argument(
+        "--mcap", metavar="FILE.mcap", help="also write a ROS 2 MCAP recording of the frames"
+    )
     p.set_defaults(func=_cmd_dataset)
 
 
@@ -156,6 +185,7 @@ def _command_text(args: argparse.Namespace) -> str:
     for flag, value in (
         ("--randomize", args.randomize),
         ("--sensors", args.sensors),
+        ("--resolution", args.resolution),
         ("--workers", args.workers),
         ("--ray", args.ray),
     ):

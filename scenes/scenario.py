@@ -18,6 +18,12 @@ names (an ``initial_fill`` heightmap, vehicle meshes) are checked when it is loa
 ``extends`` names a scenario preset, or a scenario file by a path that is relative to the
 file that names it (it must end in ``.yaml`` or ``.yml``, or hold a ``/``).
 
+A ``cameras`` list is the scenario's cameras, in its order. An entry whose ``name`` is a
+camera of the base scenario overrides only the keys it gives of that camera (``{name: ipm,
+width_px: 640, height_px: 360}`` keeps its mount, baseline and imaging); an entry with a
+new name is a new camera and gives every key a camera needs. A base camera the list does
+not name is left out.
+
 A scenario file is UTF-8 YAML with unique mapping keys. Hostile files are refused by
 limits, each a constant below: the bytes of a scenario and the files it extends
 (:data:`MAX_SCENARIO_BYTES`), the values it expands to once YAML aliases are replaced by
@@ -576,8 +582,37 @@ def _merge_file(path: Path, merged: _Merged, chain: tuple[Path, ...]) -> None:
             if isinstance(section, dict) and "name" in section:
                 section["name"] = f"{section['name']} (modified)"
             _overlay(merged.data, {key: value}, "", source, merged, 2)
+        elif key == "cameras" and isinstance(value, list):
+            _merge_cameras(value, source, merged)
         else:
             _overlay(merged.data, {key: value}, "", source, merged, 2)
+
+
+def _merge_cameras(entries: list[Any], source: str, merged: _Merged) -> None:
+    """Make ``entries`` (a file's ``cameras`` list) the merged cameras: an entry naming a
+    camera of the list merged so far is deep-merged onto a copy of it, any other entry is
+    taken as it is (see the module docstring)."""
+    base = merged.data.get("cameras")
+    by_name = {
+        c["name"]: c
+        for c in (base if isinstance(base, list) else [])
+        if isinstance(c, dict) and isinstance(c.get("name"), Hashable)
+    }
+    cameras: list[Any] = []
+    for i, entry in enumerate(entries):
+        name = entry.get("name") if isinstance(entry, Mapping) else None
+        old = by_name.get(name) if isinstance(name, Hashable) else None
+        where = f"cameras[{i}]"
+        if old is None:
+            cameras.append(_deep_copy(entry, merged, source, where, 3))
+        else:
+            camera = _deep_copy(old, merged, source, where, 3)
+            _overlay(camera, entry, f"{where}.", source, merged, 4)
+            cameras.append(camera)
+    for stale in [p for p in merged.sources if p == "cameras" or p.startswith("cameras[")]:
+        del merged.sources[stale]
+    merged.data["cameras"] = cameras
+    merged.sources["cameras"] = source
 
 
 def load_scenario(path_or_preset_name: str | Path) -> Scenario:

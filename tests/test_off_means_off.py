@@ -92,6 +92,8 @@ def dataset_digest(path: Path, out: Path) -> str:
         data = f.read_bytes()
         if f.suffix == ".json":
             doc = json.loads(data)
+            if f.name == "dataset.json":
+                doc = {k: v for k, v in doc.items() if k not in _DESCRIBED_SINCE}
             data = json.dumps(_comparable(doc), sort_keys=True).encode()
         h.update(str(f.relative_to(out)).encode())
         h.update(data)
@@ -102,6 +104,9 @@ def dataset_digest(path: Path, out: Path) -> str:
 #: (which hashes every scenario field, so it changes whenever a field is added, even one
 #: whose default changes nothing).
 _NOT_COMPARED = ("wall", "created", "elapsed", "version", "scenario_sha256")
+#: Top-level keys of ``dataset.json`` added since the digest was taken: descriptions of
+#: the carts' geometry and the sensors' noise, derived from the scenario (no frame data).
+_DESCRIBED_SINCE = ("carts", "noise")
 
 
 def _comparable(doc: object) -> object:
