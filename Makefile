@@ -10,7 +10,7 @@ VENV := .venv
 LATEST_VENV := .venv-latest
 STAMP := $(VENV)/.grainsim-installed
 LOCK := requirements.lock
-EXTRAS := dev,synthesis,ray
+EXTRAS := dev,synthesis,ray,ros
 # The Python minor version the lock is made for and the suite is run on.
 SUPPORTED_PYTHON := 3.11
 # The locking tool, pinned so that the same registry state gives the same lock.

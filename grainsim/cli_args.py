@@ -103,6 +103,16 @@ def rerun_file(path: str | Path | None) -> Path | None:
     return output_file(path, "--rerun")
 
 
+def mcap_file(path: str | Path | None) -> Path | None:
+    """``--mcap``: an ``.mcap`` file name that can be written (:func:`output_file`), or
+    None."""
+    if path is None:
+        return None
+    if not str(path).endswith(".mcap"):
+        raise UsageError(f"--mcap {shown(path)}: expected a .mcap file name")
+    return output_file(path, "--mcap")
+
+
 def add_executor_arguments(parser: Any) -> None:
     """``--workers K`` and ``--ray auto|ADDRESS`` (see :func:`executor_choice`)."""
     parser.add_argument(

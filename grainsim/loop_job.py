@@ -10,6 +10,7 @@ a plug-in's factory is called exactly once per run, with the scenario as the run
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 from typing import TYPE_CHECKING, Any
@@ -118,12 +119,13 @@ def summary_rows(metrics: dict[str, Any]) -> list[tuple[Any, ...]]:
 
 def _cmd(args: argparse.Namespace) -> int:
     from grainsim import report
-    from grainsim.cli_args import output_dir, rerun_file, resolution
+    from grainsim.cli_args import mcap_file, output_dir, rerun_file, resolution
     from grainsim.progress import Progress
     from ipm_eval.loop.closed_loop import ClosedLoop
 
     out = output_dir(args.out)
     rrd = rerun_file(args.rerun)
+    mcap_path = mcap_file(args.mcap)
     scenario, source, perception = prepare(
         load_scenario(args.scenario),
         args.perception,
@@ -137,22 +139,36 @@ def _cmd(args: argparse.Namespace) -> int:
 
         recorder = Recorder(rrd)
     ticks = math.floor(scenario.duration_s * scenario.perception.rate_hz + 1e-9) + 1
+    mcap = None
     try:
-        with Progress(ticks, label="ticks", enabled=not args.quiet) as progress:
-            loop = ClosedLoop(
-                scenario,
-                perception,
-                recorder=recorder,
-                on_tick=lambda _t: progress.advance(),
-                perception_name=source,
-            )
-            result = loop.run()
+        with contextlib.ExitStack() as stack:
+            if mcap_path is not None:
+                from grainsim.mcap_export import LoopMcapRecorder
+
+                mcap = stack.enter_context(LoopMcapRecorder(mcap_path, scenario))
+            recorders = tuple(r for r in (recorder, mcap) if r is not None)
+            tick_recorder: Any = recorders[0] if len(recorders) == 1 else None
+            if len(recorders) > 1:
+                from grainsim.mcap_export import TickRecorders
+
+                tick_recorder = TickRecorders(recorders)
+            with Progress(ticks, label="ticks", enabled=not args.quiet) as progress:
+                loop = ClosedLoop(
+                    scenario,
+                    perception,
+                    recorder=tick_recorder,
+                    on_tick=lambda _t: progress.advance(),
+                    perception_name=source,
+                )
+                result = loop.run()
     finally:
         if recorder is not None:
             recorder.close()
     written = result.write(out)
     if recorder is not None:
         written.append(recorder.path)
+    if mcap is not None:
+        written.append(mcap.path)
     report.table(("", "value", ""), summary_rows(result.metrics))
     report.info(f"wrote {len(written)} files: {', '.join(shown(p) for p in written)}")
     return 0
@@ -175,6 +191,9 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--rerun", default=None, help="also write a rerun recording (FILE.rrd)")
+    p.add_argument(
+        "--mcap", default=None, help="also write a ROS 2 MCAP recording of the run (FILE.mcap)"
+    )
     p.add_argument("--duration", type=float, default=None, help="override the duration, s")
     p.add_argument("--resolution", default=None, help="camera WIDTHxHEIGHT override")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
