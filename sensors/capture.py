@@ -27,10 +27,16 @@ from sensors.lens_dust import (
     GatheringLens,
     LensDust,
     camera_dust_dose,
+    combine_velocity_world_mps,
     lens_dirt_count,
     lens_dirt_seed,
 )
-from sensors.motion_blur import MotionFrame, RadianceMean, subframe_offsets, velocity_blur
+from sensors.motion_blur import (
+    MotionFrame,
+    RadianceMean,
+    subframe_offsets,
+    velocity_blur_reading,
+)
 from sensors.rain import Raindrops
 from sensors.stereo import StereoCamera, disparity_from_depth
 
@@ -43,6 +49,29 @@ BLUR_METHODS = ("subframes", "velocity")
 #: The window a view is limited to when a render needs only the other view of the pair
 #: (chosen: one pixel, the least a window may hold; the pair still fits one shadow map).
 _ONE_PIXEL = (slice(0, 1), slice(0, 1))
+#: How far beyond the pixels a view forms (and meters) the ``velocity`` blur's render
+#: reaches, px (chosen: more than the image motion of the field presets' shaking auger
+#: over their exposures; a blur that reads farther is rendered again whole).
+VELOCITY_WINDOW_MARGIN_PX = 12
+
+
+def _grown(
+    window: tuple[slice, slice] | None, margin_px: int, shape: tuple[int, int]
+) -> tuple[slice, slice] | None:
+    """``window`` grown by ``margin_px`` on every side within an image of ``shape``
+    (None = the whole image stays None)."""
+    if window is None:
+        return None
+    rows, cols = window
+    return (
+        slice(max(0, rows.start - margin_px), min(shape[0], rows.stop + margin_px)),
+        slice(max(0, cols.start - margin_px), min(shape[1], cols.stop + margin_px)),
+    )
+
+
+def _within(inner: tuple[slice, slice], outer: tuple[slice, slice]) -> bool:
+    """Whether the pixels of ``inner`` all lie in ``outer``."""
+    return all(o.start <= i.start and i.stop <= o.stop for i, o in zip(inner, outer, strict=True))
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,9 +175,10 @@ class StereoCapturer:
         self._dust: tuple[LensDust, LensDust] | None = None
         self._rain: tuple[Raindrops, Raindrops] | None = None
         self._rain_t_s: float | None = None
-        #: The last dirty lens of each side, by (side, dirt count, base lens identity).
         # Per lens: the world seed its dirt is drawn for, and the lens gathering it.
         self._dirt: dict[int, tuple[int, GatheringLens]] = {}
+        #: Captures whose velocity blur read past its render window and were rendered again.
+        self.velocity_rerenders = 0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -183,13 +213,21 @@ class StereoCapturer:
         by ``world.t_s`` (:func:`sensors.lens_dust.camera_dust_dose` at the middle of the
         rig, times the plume's ``lens_dirt_per_dose``; the first that many particles of
         each lens's own dirt sequence, so dirt only accumulates). Unchanged without a
-        plume or dirt."""
+        plume or dirt.
+
+        The dose is taken along the rig's nominal path: the middle of the rig at t = 0
+        (:func:`scenes.world.world_after` back to it) carried at the combine's velocity,
+        the same straight line at every time, so the dose only grows (the terrain's
+        heave and the auger's shaking, centimetres in a plume metres across, are left
+        out of the path)."""
         plume = world.plume
         if plume is None or plume.spec.lens_dirt_per_dose <= 0.0:
             return dust
         # One dose for the pair, at the rig's middle: the lenses are a baseline apart in
         # a plume metres across, and the dose is the costly part.
-        middle = 0.5 * (rig.left.T_world_cam[:3, 3] + rig.right.T_world_cam[:3, 3])
+        start = self.rig(world_after(world, -world.t_s))
+        middle = 0.5 * (start.left.T_world_cam[:3, 3] + start.right.T_world_cam[:3, 3])
+        middle = middle + combine_velocity_world_mps(world) * world.t_s
         count = lens_dirt_count(plume.spec.lens_dirt_per_dose, camera_dust_dose(world, middle))
         lenses = []
         for i in range(2):
@@ -291,7 +329,7 @@ class StereoCapturer:
                     roi = np.ones(self.shape, dtype=bool)
             rois.append(roi)
         if self.spec.imaging.motion_blur.method != "off":
-            return self._capture_blurred(world, rng, truth, window, rig, lights, rois)
+            return self._capture_blurred(world, rng, truth, window, rig, lights, rois, dust)
         raining = rain is not None
         drawn = [radiance_needed(self.spec.imaging, self.shape, window, r, raining) for r in rois]
         # Both views in one call: one shadow map for the pair, the right view drawn while
@@ -349,8 +387,10 @@ class StereoCapturer:
         rig: StereoCamera,
         lights: LightRig,
         rois: list[np.ndarray | None],
+        dust: tuple[LensDust | None, LensDust | None] | None,
     ) -> StereoCapture:
-        """:meth:`capture` with motion blur on (its docstring); the lens state is drawn."""
+        """:meth:`capture` with motion blur on (its docstring); the lens state is drawn
+        and ``dust`` is the lenses' dust with their dirt."""
         imaging = self.spec.imaging
         blur = imaging.motion_blur
         if blur.method not in BLUR_METHODS:
@@ -364,7 +404,7 @@ class StereoCapturer:
                 f"'auto', got {imaging.exposure.mode!r}"
             )
         assert self._scene is not None  # built by capture
-        dust, rain = self._with_dirt(world, rig, self._dust), self._rain
+        rain = self._rain
         cameras = (rig.left, rig.right)
         suns = [sun_on_lens(lights, cam.T_world_cam) for cam in cameras]
         velocity = blur.method == "velocity"
@@ -380,23 +420,35 @@ class StereoCapturer:
             if velocity or (i == 0 and "labels" in truth):
                 view_outputs.append("labels")
             outputs.append(view_outputs)
-        centre: list[dict[str, np.ndarray]] = []
-        if any(outputs):
-            centre = self._raster.render_views(
+        raining = rain is not None
+        # What each view's meter and image read of the instant's render (None = all).
+        metered = [radiance_needed(imaging, self.shape, window, r, raining) for r in rois]
+        # The velocity method renders that, grown by VELOCITY_WINDOW_MARGIN_PX, when no
+        # truth layer wants the whole image; a blur that reads past it is redone whole.
+        drawn: list[tuple[slice, slice] | None] = [None, None]
+        if velocity and not want_depth and "labels" not in truth:
+            drawn = [_grown(m, VELOCITY_WINDOW_MARGIN_PX, self.shape) for m in metered]
+
+        def render_centre(windows: list[tuple[slice, slice] | None]) -> list[dict[str, np.ndarray]]:
+            return self._raster.render_views(
                 world,
                 cameras,
                 [o if o else ["depth"] for o in outputs],
                 scene=self._scene,
                 lights=lights,
                 copy=False,
-                windows=[None if o else _ONE_PIXEL for o in outputs],
+                windows=[w if o else _ONE_PIXEL for w, o in zip(windows, outputs, strict=True)],
             )
+
+        centre: list[dict[str, np.ndarray]] = []
+        if any(outputs):
+            centre = render_centre(drawn)
         depths = [copy_window(c["depth"], "depth", None) for c in centre] if want_depth else []
         labels = None
         if "labels" in truth:
             labels = copy_window(centre[0]["labels"], "labels", None)
         exposures = [
-            self._metered(centre[i]["rgb"], i, rois[i], suns[i])
+            self._metered(centre[i]["rgb"], i, rois[i], suns[i], dust, metered[i])
             if auto
             else float(imaging.exposure.exposure_s)
             for i in range(len(cameras))
@@ -412,17 +464,25 @@ class StereoCapturer:
         if velocity:
             # Only the pixels each view forms are blurred (each has the value it has in
             # the whole image's blur).
-            radiance = [
-                self._velocity(
-                    world,
-                    i,
-                    cameras[i],
-                    centre[i],
-                    exposures[i],
-                    radiance_needed(formed_specs[i], self.shape, window, rois[i], rain is not None),
-                )
+            regions = [
+                radiance_needed(formed_specs[i], self.shape, window, rois[i], raining)
                 for i in range(len(cameras))
             ]
+            blurred = [
+                self._velocity(world, i, cameras[i], centre[i], exposures[i], regions[i])
+                for i in range(len(cameras))
+            ]
+            if any(
+                d is not None and not _within(read, d)
+                for (_, read), d in zip(blurred, drawn, strict=True)
+            ):
+                self.velocity_rerenders += 1
+                centre = render_centre([None, None])
+                blurred = [
+                    self._velocity(world, i, cameras[i], centre[i], exposures[i], regions[i])
+                    for i in range(len(cameras))
+                ]
+            radiance = [b[0] for b in blurred]
         else:
             radiance = self._subframes(world, exposures)
         images, windows = [], []
@@ -456,16 +516,27 @@ class StereoCapturer:
         )
 
     def _metered(
-        self, rgb: np.ndarray, view: int, roi: np.ndarray | None, sun: np.ndarray
+        self,
+        rgb: np.ndarray,
+        view: int,
+        roi: np.ndarray | None,
+        sun: np.ndarray,
+        dust: tuple[LensDust | None, LensDust | None] | None,
+        read: tuple[slice, slice] | None,
     ) -> float:
         """The auto exposure of ``view`` metered on its render ``rgb`` through its lens
-        (raindrops, then dust), as :func:`sensors.imaging.form_image` meters."""
+        (raindrops, then ``dust``: its own and the dirt it gathered), as
+        :func:`sensors.imaging.form_image` meters: on the pixels ``read``
+        (:func:`sensors.imaging.radiance_needed`, None = all)."""
         imaging = self.spec.imaging
-        scene = check_radiance(rgb)
+        scene = check_radiance(rgb if read is None else rgb[read])
         if self._rain is not None:
             scene = self._rain[view].apply(scene)
-        if self._dust is not None:
-            scene = self._dust[view].apply(scene, sun)
+        lens = None if dust is None else dust[view]
+        if lens is not None:
+            scene = lens.apply(scene, sun, read)
+        if roi is not None and read is not None:
+            roi = roi[read]
         return exposure_time(scene, imaging.exposure, imaging.noise, roi)
 
     def _velocity(
@@ -476,16 +547,17 @@ class StereoCapturer:
         rendered: dict[str, np.ndarray],
         exposure_s: float,
         region: tuple[slice, slice] | None,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, tuple[slice, slice]]:
         """The ``velocity`` blur of ``view`` (``camera`` in ``world``, its render
         ``rendered``) over ``exposure_s``, of the pixels of ``region`` (None = all; the
-        others are 0)."""
+        others are 0), and the pixels of the render it read
+        (:func:`sensors.motion_blur.velocity_blur_reading`)."""
         ends = []
         for dt_s in (-0.5 * exposure_s, 0.5 * exposure_s):
             moved = world_after(world, dt_s)
             rig = self.rig(moved)
             ends.append(MotionFrame.of((rig.left, rig.right)[view], moved))
-        return velocity_blur(
+        return velocity_blur_reading(
             rendered["rgb"],
             rendered["depth"],
             rendered["labels"],

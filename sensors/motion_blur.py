@@ -428,10 +428,11 @@ def _segment_mean(
     v1: np.float32,
     taps: int,
     out: np.ndarray,
-) -> None:
+) -> tuple[int, int, int, int]:
     """Writes ``out[v, u]``: the mean of bilinear samples of ``radiance`` at 2p − u(s_k)
     (:func:`blur_along`), each clamped to the image, at most ``taps`` of them and no
-    closer than :data:`MAX_TAP_SPACING_PX`."""
+    closer than :data:`MAX_TAP_SPACING_PX`. Returns the pixels the samples read: (first
+    column, last column, first row, last row)."""
     h, w, _ = radiance.shape
     top_u, top_v = np.float32(w - 1), np.float32(h - 1)
     last_u, last_v = max(w - 2, 0), max(h - 2, 0)
@@ -444,12 +445,15 @@ def _segment_mean(
     n = min(taps, max(1, math.ceil(length / MAX_TAP_SPACING_PX)))
     inv = np.float32(1.0 / n)
     r = g = b = zero
+    lo_u, hi_u, lo_v, hi_v = w, -1, h, -1
     for k in range(n):
         s = (np.float32(k) + np.float32(0.5)) * inv
         su = min(max(au + s * du, zero), top_u)
         sv = min(max(av + s * dv, zero), top_v)
         iu, iv = min(int(su), last_u), min(int(sv), last_v)
         ju, jv = min(iu + 1, w - 1), min(iv + 1, h - 1)
+        lo_u, hi_u = min(lo_u, iu), max(hi_u, ju)
+        lo_v, hi_v = min(lo_v, iv), max(hi_v, jv)
         fu, fv = su - np.float32(iu), sv - np.float32(iv)
         w00, w01 = (one - fu) * (one - fv), fu * (one - fv)
         w10, w11 = (one - fu) * fv, fu * fv
@@ -472,6 +476,7 @@ def _segment_mean(
             + w11 * radiance[jv, ju, 2]
         )
     out[v, u, 0], out[v, u, 1], out[v, u, 2] = r * inv, g * inv, b * inv
+    return lo_u, hi_u, lo_v, hi_v
 
 
 @numba.njit(cache=True, parallel=True, nogil=True)
@@ -507,19 +512,26 @@ def _velocity_kernel(
     taps: int,
     region: np.ndarray,
     out: np.ndarray,
+    reach: np.ndarray,
 ) -> None:
     """:func:`_motion_kernel` and :func:`_blur_kernel` in one pass (no image of motion in
     between; the same values), for the pixels of rows ``region[0]:region[1]`` and columns
-    ``region[2]:region[3]`` (the others are left as they are)."""
+    ``region[2]:region[3]`` (the others are left as they are). ``reach`` (H, 4) int64
+    gets, per row, the first and last column and row the row's samples read."""
     fx, fy, cx, cy, skew = k_at[0], k_at[1], k_at[2], k_at[3], k_at[4]
+    h, w = depth.shape
     for v in numba.prange(region[0], region[1]):
         y = (v - cy) / fy
+        lo_u, hi_u, lo_v, hi_v = w, -1, h, -1
         for u in range(region[2], region[3]):
             x = (u - cx - skew * y) / fx
             d, label = depth[v, u], labels[v, u]
             u0, v0 = _end_point(moves, k_to, 0, d, label, x, y, u, v)
             u1, v1 = _end_point(moves, k_to, 1, d, label, x, y, u, v)
-            _segment_mean(radiance, u, v, u0, v0, u1, v1, taps, out)
+            a, b, c, e = _segment_mean(radiance, u, v, u0, v0, u1, v1, taps, out)
+            lo_u, hi_u = min(lo_u, a), max(hi_u, b)
+            lo_v, hi_v = min(lo_v, c), max(hi_v, e)
+        reach[v, 0], reach[v, 1], reach[v, 2], reach[v, 3] = lo_u, hi_u, lo_v, hi_v
 
 
 def velocity_blur(
@@ -533,13 +545,29 @@ def velocity_blur(
     region: tuple[slice, slice] | None = None,
 ) -> np.ndarray:
     """The ``velocity`` method: one render's linear radiance blurred along each pixel's
+    image motion (:func:`velocity_blur_reading`, without the pixels it read)."""
+    return velocity_blur_reading(radiance, depth_m, labels, at, start, end, taps, region)[0]
+
+
+def velocity_blur_reading(
+    radiance: np.ndarray,
+    depth_m: np.ndarray,
+    labels: np.ndarray,
+    at: MotionFrame,
+    start: MotionFrame,
+    end: MotionFrame,
+    taps: int,
+    region: tuple[slice, slice] | None = None,
+) -> tuple[np.ndarray, tuple[slice, slice]]:
+    """The ``velocity`` method: one render's linear radiance blurred along each pixel's
     image motion over the exposure (:func:`image_motion`, then :func:`blur_along` in
     ``taps`` samples; approximations in the module docstring). ``radiance`` (H, W, 3),
     ``depth_m`` (H, W) and ``labels`` (H, W) are of the render of ``at``; ``start`` and
     ``end`` are the camera and bodies at the exposure's start and end. ``region``:
     (rows, columns) slices of the pixels to blur (None = all), the others are 0. Returns
     (H, W, 3) float32, bit for bit :func:`blur_along` of :func:`image_motion` (in the
-    region), in one pass."""
+    region), in one pass, and the bounding box (rows, columns) of the pixels of
+    ``radiance`` its samples read: the rest of the image may hold anything."""
     depth, ids, k_at, moves, k_to = _motion_inputs(depth_m, labels, at, start, end)
     arr = _carried(radiance)
     if arr.shape[:2] != depth.shape:
@@ -555,8 +583,14 @@ def velocity_blur(
             raise ValueError(f"region must be two non-empty slices of step 1, got {region!r}")
         out = np.zeros_like(arr)
         bounds = np.array([rows.start, rows.stop, cols.start, cols.stop], dtype=np.int64)
-    _velocity_kernel(arr, depth, ids, k_at, moves, k_to, _check_taps(taps), bounds, out)
-    return out
+    reach = np.empty((depth.shape[0], 4), dtype=np.int64)
+    _velocity_kernel(arr, depth, ids, k_at, moves, k_to, _check_taps(taps), bounds, out, reach)
+    rows = reach[bounds[0] : bounds[1]]
+    read = (
+        slice(int(rows[:, 2].min()), int(rows[:, 3].max()) + 1),
+        slice(int(rows[:, 0].min()), int(rows[:, 1].max()) + 1),
+    )
+    return out, read
 
 
 __all__ = [
@@ -571,4 +605,5 @@ __all__ = [
     "mean_radiance",
     "subframe_offsets",
     "velocity_blur",
+    "velocity_blur_reading",
 ]

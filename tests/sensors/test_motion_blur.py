@@ -597,6 +597,38 @@ def test_a_window_forms_the_whole_blurred_captures_pixels(
     for name in ("left", "right"):
         np.testing.assert_array_equal(getattr(part, name)[window], getattr(whole, name)[window])
     np.testing.assert_array_equal(part.depth_left_m, whole.depth_left_m)
+    # Without truth layers the window's render is limited too; these blurs stay inside it.
+    lean = StereoCapturer(spec, raster=raster)
+    part = lean.capture(world, frame_rng(0, 4), window=window)
+    assert lean.velocity_rerenders == 0
+    for name in ("left", "right"):
+        np.testing.assert_array_equal(getattr(part, name)[window], getattr(whole, name)[window])
+
+
+def test_a_blur_that_reads_past_its_window_is_rendered_whole(
+    shaking: scenes.Scenario, raster: Rasterizer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With no margin around the window, the blur's samples read past it: the view is
+    rendered again whole, and the window still gets the whole capture's pixels."""
+    import sensors.capture
+
+    monkeypatch.setattr(sensors.capture, "VELOCITY_WINDOW_MARGIN_PX", 0)
+    spec = _with(
+        sized(shaking.camera("ipm"), 96, 64),
+        MotionBlurSpec(method="velocity", taps=64),
+        mode="fixed",
+        exposure_s=1.0 / 120.0,
+    )
+    noise = dataclasses.replace(spec.imaging.noise, shot_noise="hybrid")
+    spec = dataclasses.replace(spec, imaging=dataclasses.replace(spec.imaging, noise=noise))
+    world = scenes.Timeline(shaking).world_at(0.5)
+    window = (slice(20, 40), slice(30, 60))
+    whole = StereoCapturer(spec, raster=raster).capture(world, frame_rng(0, 6))
+    capturer = StereoCapturer(spec, raster=raster)
+    part = capturer.capture(world, frame_rng(0, 6), window=window)
+    assert capturer.velocity_rerenders == 1
+    for name in ("left", "right"):
+        np.testing.assert_array_equal(getattr(part, name)[window], getattr(whole, name)[window])
 
 
 #: The extreme captures: the methods at 1 s exposures, fixed and at the auto clamp, and
