@@ -11,31 +11,40 @@ writes, also its lock file :data:`LOCK_FILE`, which is not part of the dataset a
 removed when the run ends. Frame k is the folder ``frames/NNNNNN`` (:func:`frame_id`: six
 digits, zero-padded); per frame, only what the chosen sensors need is written:
 
-=====================  ==============================================================
-file                   content
-=====================  ==============================================================
-``CAM_left.png``       (H, W, 3) uint8 sRGB, the left image as the camera delivers it
-``CAM_right.png``      the right image
-``CAM_depth.npy``      (H, W) float32 depth along the left optical axis, m, NaN = none
-``CAM_depth.png``      the same as KITTI uint16 PNG: value = depth·256 m, 0 = invalid
-``CAM_disparity.png``  KITTI uint16 PNG: value = disparity·256 px, 0 = invalid
-``CAM_labels.png``     indexed PNG, pixel value = label id (``labels_legend.json``)
-``CAM_calib.json``     the rectified rig (:meth:`sensors.StereoCamera.to_json`)
-``CAM_calib.txt``      KITTI calib text (with ``Tr_velo_to_cam`` of the first LiDAR)
-``LIDAR.pcd``          binary PCD v0.7: x y z (m, LiDAR frame) range (m) azimuth
-                       elevation (rad) ring (uint16) label (uint8), returns only
-``heightmap.npz``      ground truth: ``z`` (nx, ny) float32 cart-frame height, m, NaN
-                       = invalid; ``valid``; ``origin_xy_m``, ``cell_xy_m`` (2,) m (the
-                       ``initial_fill: heightmap`` format); ``ipm_heights_m`` (32, 18)
-                       float32 height above the near rim, m, 5 cm steps, NaN = not seen;
-                       ``ipm_impact_cell`` (2,) int32, (-1, -1) = none
-``frame.json``         the frame's manifest row
-=====================  ==============================================================
+=========================  ==========================================================
+file                       content
+=========================  ==========================================================
+``CAM_left.png``           (H, W, 3) uint8 sRGB, the left image as the camera delivers it
+``CAM_right.png``          the right image
+``CAM_depth.npy``          (H, W) float32 depth along the left optical axis, m, NaN = none
+``CAM_depth.png``          the same as KITTI uint16 PNG: value = depth·256 m, 0 = invalid
+``CAM_disparity.png``      KITTI uint16 PNG: value = disparity·256 px, 0 = invalid (the
+                           only disparity file: ``kitti_decode`` gives float32 px)
+``CAM_labels.png``         8-bit grey PNG, pixel value = label id (``labels_legend.json``),
+                           as Cityscapes' ``labelIds``: OpenCV and PIL read the ids
+``CAM_labels_colour.png``  (H, W, 3) uint8 RGB picture of the labels in the legend's
+                           colours, for viewing (:func:`label_colours`)
+``CAM_calib.json``         the rectified rig (:meth:`sensors.StereoCamera.to_json`)
+``CAM_calib.txt``          KITTI calib text (with ``Tr_velo_to_cam`` of the first LiDAR)
+``LIDAR.pcd``              binary PCD v0.7: x y z (m, LiDAR frame) range (m) azimuth
+                           elevation (rad) ring (uint16) label (uint8), returns only
+``heightmap.npz``          ground truth: ``z`` (nx, ny) float32 cart-frame height, m, NaN
+                           = invalid; ``valid``; ``origin_xy_m``, ``cell_xy_m`` (2,) m (the
+                           ``initial_fill: heightmap`` format); ``ipm_heights_m`` (32, 18)
+                           float32 height above the near rim, m, 5 cm steps, NaN = not
+                           seen; ``ipm_impact_cell`` (2,) int32, (-1, -1) = none
+``frame.json``             the frame's manifest row
+=========================  ==========================================================
 
 ``CAM`` is a stereo camera's name (:func:`camera_file`), ``LIDAR`` a LiDAR's
 (:func:`lidar_file`). The manifest names a frame's files in columns ``file_NAME``
 (:data:`FILE_COLUMN_PREFIX`, paths relative to ``DIR``) and its poses in columns
 ``T_world_NAME`` (:func:`pose_key`: 16 float64, row-major).
+
+A file name means one thing in every command: ``grainsim render`` writes
+``<camera>_t<T>_depth.png`` as the same KITTI uint16 depth and ``_labels.png`` as the
+same grey ids (:data:`RENDER_FILE_SUFFIXES`); its pictures for viewing end in
+``_colour.png``.
 """
 
 from __future__ import annotations
@@ -52,7 +61,7 @@ from sensors.lidar import METHODS
 
 #: Format tag and version of ``dataset.json``.
 DATASET_FORMAT = "grainsim.dataset"
-DATASET_VERSION = 1
+DATASET_VERSION = 2
 #: Format tag and version of the scores file ``grainsim score`` writes.
 SCORES_FORMAT = "grainsim.scores"
 SCORES_VERSION = 2
@@ -87,8 +96,21 @@ CAMERA_FILE_SUFFIXES = (
     "depth.png",
     "disparity.png",
     "labels.png",
+    "labels_colour.png",
     "calib.json",
     "calib.txt",
+)
+#: ``grainsim render``'s files of one still: ``<camera>_t<T>_<suffix>``. ``depth.png`` and
+#: ``labels.png`` are coded as a dataset's files of the same suffix; ``depth_colour.png``
+#: (false-colour depth) and ``labels_colour.png`` are pictures for viewing.
+RENDER_FILE_SUFFIXES = (
+    "rgb.png",
+    "depth.npy",
+    "depth.png",
+    "depth_colour.png",
+    "labels.png",
+    "labels_colour.png",
+    "labels_legend.json",
 )
 #: The fields of a LiDAR's PCD file, in order.
 LIDAR_FIELDS = ("x", "y", "z", "range", "azimuth", "elevation", "ring", "label")
@@ -188,12 +210,23 @@ def label_name(label: Label) -> str:
 
 
 def label_palette() -> np.ndarray:
-    """(256, 3) uint8 palette of the indexed label PNGs: entry = the label id's colour
-    (:data:`render.geometry.LABEL_COLOURS`), black for ids no label has."""
+    """(256, 3) uint8 colour of each label id (:data:`render.geometry.LABEL_COLOURS`),
+    black for ids no label has."""
     palette = np.zeros((256, 3), dtype=np.uint8)
     for label, colour in LABEL_COLOURS.items():
         palette[int(label)] = colour
     return palette
+
+
+def label_colours(labels: np.ndarray) -> np.ndarray:
+    """(H, W) label ids → (H, W, 3) uint8 RGB picture in the legend's colours (the
+    ``_labels_colour.png`` files)."""
+    ids = np.asarray(labels)
+    if ids.ndim != 2 or not np.issubdtype(ids.dtype, np.integer):
+        raise ValueError(f"labels must be (H, W) integer ids, got {ids.dtype} {ids.shape}")
+    if ids.size and (ids.min() < 0 or ids.max() > 255):
+        raise ValueError(f"label ids must be in [0, 255], got [{ids.min()}, {ids.max()}]")
+    return label_palette()[ids.astype(np.uint8)]
 
 
 def legend() -> dict[str, dict[str, Any]]:
@@ -280,11 +313,15 @@ def card_files(cameras: Sequence[str], lidars: Sequence[str]) -> list[str]:
         "| `CAM_depth.npy` | float32 (H, W) | m; NaN = nothing hit | depth along the left "
         "optical axis (camera z), not the range to the camera centre |",
         "| `CAM_depth.png` | uint16 (H, W) | KITTI: value = depth · 256 m, 0 = invalid | "
-        "the same depth |",
+        "the same depth; read with `cv2.IMREAD_UNCHANGED` |",
         "| `CAM_disparity.png` | uint16 (H, W) | KITTI: value = disparity · 256 px, "
-        "0 = invalid (no hit, or not seen by the right camera) | left disparity f·B/Z |",
-        "| `CAM_labels.png` | indexed 8-bit PNG (H, W) | pixel value = label id "
-        "(`labels_legend.json`) | of the left view |",
+        "0 = invalid (no hit, or not seen by the right camera) | left disparity f·B/Z; the "
+        "only disparity file (value / 256 gives px) |",
+        "| `CAM_labels.png` | uint8 (H, W), 8-bit grey PNG | pixel value = label id "
+        "(`labels_legend.json`), as Cityscapes' `labelIds`: `cv2.imread(p, "
+        "cv2.IMREAD_UNCHANGED)` and PIL return the ids | of the left view |",
+        "| `CAM_labels_colour.png` | uint8 (H, W, 3) RGB | the labels in the legend's colours "
+        "| for viewing only; read the ids from `CAM_labels.png` |",
         "| `CAM_calib.json` | JSON | intrinsics px, baseline m, `T_world_left` nested 4 × 4 | "
         "the rectified rig |",
         "| `CAM_calib.txt` | KITTI calib text | P0-P3 3 × 4 row-major, `Tr_velo_to_cam` "

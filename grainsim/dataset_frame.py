@@ -113,23 +113,27 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
 
 
 def write_png(path: Path, image: np.ndarray) -> Path:
-    """uint8 (H, W, 3) RGB, uint8 (H, W) indexed labels or uint16 (H, W) grey as PNG."""
+    """uint8 (H, W, 3) as RGB, uint8 (H, W) as 8-bit grey (label ids: pixel value = id) or
+    uint16 (H, W) as 16-bit grey PNG; any other array is refused."""
     from PIL import Image
 
     a = np.asarray(image)
-    if a.dtype == np.uint16:
+    if a.dtype == np.uint16 and a.ndim == 2:
         import cv2
 
         if not cv2.imwrite(str(path), a):
             raise OSError(f"cannot write {path}")
         return path
-    if a.ndim == 3:
+    if a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3:
         Image.fromarray(a, mode="RGB").save(path, optimize=False)
         return path
-    indexed = Image.fromarray(a.astype(np.uint8), mode="P")
-    indexed.putpalette(label_palette().ravel().tolist())
-    indexed.save(path, optimize=False)
-    return path
+    if a.dtype == np.uint8 and a.ndim == 2:
+        Image.fromarray(a, mode="L").save(path, optimize=False)
+        return path
+    raise ValueError(
+        f"{path.name}: PNG image must be uint8 (H, W, 3), uint8 (H, W) or uint16 (H, W), "
+        f"got {a.dtype} {a.shape}"
+    )
 
 
 # -- one frame (runs in a worker) -------------------------------------------------------------
@@ -326,7 +330,8 @@ def _write_frame(
             np.save(path["depth.npy"], cap.depth_left_m.astype(np.float32))
             write_png(path["depth.png"], kitti_uint16(cap.depth_left_m))
             write_png(path["disparity.png"], kitti_uint16(cap.disparity_px))
-            write_png(path["labels.png"], cap.labels_left)
+            write_png(path["labels.png"], cap.labels_left.astype(np.uint8))
+            write_png(path["labels_colour.png"], label_palette()[cap.labels_left])
             path["calib.json"].write_text(cap.rig.to_json() + "\n", encoding="utf-8")
             T_left_velo = None if first_lidar is None else cap.rig.left.T_cam_world @ first_lidar
             path["calib.txt"].write_text(cap.rig.kitti_calib_text(T_left_velo), encoding="utf-8")

@@ -32,7 +32,6 @@ from grainsim.dataset_writer import (
     run_dataset,
     write_card,
     write_manifest,
-    write_rerun,
 )
 from grainsim.errors import shown
 from grainsim.randomize import load_randomize
@@ -56,7 +55,6 @@ __all__ = [
     "worker_init",
     "write_card",
     "write_manifest",
-    "write_rerun",
 ]
 
 #: The options of the command, by the parameter of the library they set.
@@ -128,7 +126,9 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     rate = result.made / result.wall_s if result.wall_s > 0 else math.nan
     extra_rows: list[tuple[str, object, object]] = []
     if args.rerun is not None:
-        rrd = write_rerun(Path(args.rerun), out)
+        from grainsim.rerun_log import write_dataset_recording
+
+        rrd = write_dataset_recording(Path(args.rerun), out, full_resolution=args.rerun_full)
         extra_rows.append(("rerun recording", job.frames, shown(rrd)))
     if mcap is not None:
         from grainsim.mcap_export import write_dataset_mcap
@@ -173,6 +173,11 @@ def add_parser(subparsers: Any) -> None:
     mode.add_argument("--overwrite", action="store_true", help="replace a dataset in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--rerun", metavar="FILE.rrd", help="also write a rerun recording of the frames")
+    p.add_argument(
+        "--rerun-full",
+        action="store_true",
+        help="log the recording's images and depth at full resolution (default: 4x subsampled)",
+    )
     p.add_argument(
         "--mcap", metavar="FILE.mcap", help="also write a ROS 2 MCAP recording of the frames"
     )

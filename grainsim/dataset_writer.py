@@ -36,8 +36,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from grainsim.dataset_format import (
     CARD,
     DATASET_ENTRIES,
@@ -58,7 +56,6 @@ from grainsim.dataset_format import (
     frame_dir,
     frame_files,
     legend_json,
-    pose_key,
 )
 from grainsim.dataset_frame import DatasetJob, render_frame, stereo_cameras, worker_init
 from grainsim.errors import InputError, shown
@@ -496,29 +493,3 @@ def run_dataset(
         manifest = write_manifest(out, rows)
         card = write_card(out, job, rows, command)
     return DatasetResult(len(todo), len(done), manifest, card, time.perf_counter() - start)
-
-
-def write_rerun(path: Path, out: Path) -> Path:
-    """A rerun recording of a finished dataset: per frame (timeline ``t``, s), the grain
-    surface, each stereo camera with its left image, each LiDAR's points in the world
-    frame and the fill volume."""
-    from grainsim.datasets import load
-    from grainsim.rerun_log import Recorder
-
-    recorder = Recorder(path, application_id="grainsim dataset")
-    try:
-        for frame in load(out):
-            recorder.set_time(frame.t_s)
-            T_world_cart = np.asarray(frame.meta[pose_key("cart")], dtype=np.float64).reshape(4, 4)
-            recorder.heightmap("world/cart/grain", frame.heightmap, T_world_cart, (230, 190, 60))
-            for name, sample in frame.stereo.items():
-                recorder.camera(f"world/{name}", sample.rig.left, sample.left)
-            for name, cloud in frame.lidar.items():
-                T = cloud.T_world_lidar
-                recorder.points(
-                    f"world/{name}", cloud.xyz.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
-                )
-            recorder.scalar("series/fill_volume_m3", float(frame.meta["fill_volume_m3"]))
-    finally:
-        recorder.close()
-    return path

@@ -21,7 +21,6 @@ from typing import Any, overload
 import numpy as np
 
 from grainsim.dataset_format import (
-    CAMERA_FILE_SUFFIXES,
     DATASET_RECORD,
     FILE_COLUMN_PREFIX,
     HEIGHTMAP_FILE,
@@ -39,6 +38,10 @@ from sensors.stereo import StereoCamera
 
 __all__ = ["Dataset", "Frame", "LidarSample", "StereoSample", "kitti_decode", "load"]
 
+#: The camera files a frame is read from (the others hold the same data: ``depth.png``
+#: the depth of ``depth.npy`` in KITTI coding, ``labels_colour.png`` a picture of the ids).
+_READ_SUFFIXES = ("left.png", "right.png", "depth.npy", "disparity.png", "labels.png", "calib.json")
+
 
 @dataclass(frozen=True, eq=False)
 class StereoSample:
@@ -54,7 +57,8 @@ class StereoSample:
         (H, W) float32 ground-truth left disparity, px, decoded from the KITTI PNG
         (1/256 px steps); NaN = invalid (no hit, or occluded in the right view).
     labels:
-        (H, W) uint8 label ids of the left view (``labels_legend.json``).
+        (H, W) uint8 label ids of the left view (``labels_legend.json``), read from the
+        8-bit grey ``CAM_labels.png``.
     rig:
         The rectified rig, posed in the frame's world.
     """
@@ -130,19 +134,40 @@ class Frame:
     ipm_impact_cell: tuple[int, int] | None
 
 
-def _png(path: Path) -> np.ndarray:
+#: PIL modes a label PNG may have: 8-bit grey (the ids, as written since dataset version
+#: 2) and indexed (version 1, whose indices are the ids); both read as the ids.
+_LABEL_PNG_MODES = ("L", "P")
+
+
+def _rgb_png(path: Path) -> np.ndarray:
+    """(H, W, 3) uint8 of an RGB PNG."""
     from PIL import Image
 
     with Image.open(path) as image:
-        if image.mode == "RGB":
-            return np.asarray(image, dtype=np.uint8).copy()
-        if image.mode == "P":
-            return np.asarray(image, dtype=np.uint8).copy()
+        if image.mode != "RGB":
+            raise ValueError(f"{shown(path)}: expected an RGB PNG, got mode {image.mode!r}")
+        return np.asarray(image, dtype=np.uint8).copy()
+
+
+def _label_png(path: Path) -> np.ndarray:
+    """(H, W) uint8 label ids of a label PNG (pixel value = id)."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        if image.mode not in _LABEL_PNG_MODES:
+            raise ValueError(
+                f"{shown(path)}: expected an 8-bit grey label PNG, got mode {image.mode!r}"
+            )
+        return np.asarray(image, dtype=np.uint8).copy()
+
+
+def _kitti_png(path: Path) -> np.ndarray:
+    """(H, W) uint16 values of a KITTI 16-bit grey PNG."""
     import cv2
 
     coded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if coded is None or coded.dtype != np.uint16:
-        raise ValueError(f"{shown(path)}: expected an RGB, indexed or 16-bit grey PNG")
+    if coded is None or coded.dtype != np.uint16 or coded.ndim != 2:
+        raise ValueError(f"{shown(path)}: expected a 16-bit grey PNG")
     return coded
 
 
@@ -196,13 +221,13 @@ class Dataset(Sequence[Frame]):
     def _frame(self, row: dict[str, Any]) -> Frame:
         stereo = {}
         for cam in self.info["cameras"]:
-            path = {x: self._file(row, camera_file(cam, x)) for x in CAMERA_FILE_SUFFIXES}
+            path = {x: self._file(row, camera_file(cam, x)) for x in _READ_SUFFIXES}
             stereo[cam] = StereoSample(
-                left=_png(path["left.png"]),
-                right=_png(path["right.png"]),
+                left=_rgb_png(path["left.png"]),
+                right=_rgb_png(path["right.png"]),
                 depth_m=np.load(path["depth.npy"]),
-                disparity_px=kitti_decode(_png(path["disparity.png"])),
-                labels=_png(path["labels.png"]),
+                disparity_px=kitti_decode(_kitti_png(path["disparity.png"])),
+                labels=_label_png(path["labels.png"]),
                 rig=StereoCamera.from_json(path["calib.json"].read_text("utf-8")),
             )
         lidar = {}

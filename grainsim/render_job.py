@@ -53,14 +53,17 @@ def render_still(request: RenderRequest) -> tuple[PinholeCamera, dict[str, np.nd
 
 
 def write_still(out_dir: Path, name: str, images: dict[str, np.ndarray]) -> list[Path]:
-    """Write ``<name>_rgb.png``, ``<name>_depth.npy``/``.png``, ``<name>_labels.png`` and
-    its legend into ``out_dir``; return the paths."""
+    """Write ``<name>_<suffix>`` for each of
+    :data:`grainsim.dataset_format.RENDER_FILE_SUFFIXES` into ``out_dir``: the sRGB image,
+    depth as float32 ``.npy`` and KITTI uint16 ``.png`` (as a dataset's), its false-colour
+    picture, the label ids as 8-bit grey PNG (as a dataset's), their colour picture and
+    the legend; return the paths in that order."""
     from grainsim.images import write_depth_png, write_label_png, write_srgb_png
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [write_srgb_png(out_dir / f"{name}_rgb.png", images["rgb"])]
     depth_npy = out_dir / f"{name}_depth.npy"
     np.save(depth_npy, images["depth"].astype(np.float32))
-    written += [depth_npy, write_depth_png(out_dir / f"{name}_depth.png", images["depth"])]
+    written += [depth_npy, *write_depth_png(out_dir / f"{name}_depth.png", images["depth"])]
     written += list(write_label_png(out_dir / f"{name}_labels.png", images["labels"]))
     return written

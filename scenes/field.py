@@ -53,7 +53,6 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from scenes import field_kernel as kernel
 from scenes.running_gear import (
     HITCH_EYE_HEIGHT_M,
     cart_contacts,
@@ -171,6 +170,8 @@ class Terrain:
         x, y = np.broadcast_arrays(
             np.asarray(x_m, dtype=np.float64), np.asarray(y_m, dtype=np.float64)
         )
+        from scenes import field_kernel as kernel
+
         flat = kernel.terrain_heights(
             self.kx,
             self.ky,
@@ -209,6 +210,8 @@ class RestPose:
 def pose_matrix(yaw: float, pitch: float, roll: float, origin: np.ndarray) -> np.ndarray:
     """(4, 4) float64 with rotation Rz(yaw)·Ry(pitch)·Rx(roll) and translation ``origin``."""
     T = np.eye(4)
+    from scenes import field_kernel as kernel
+
     T[:3, :3] = kernel.rotation(float(yaw), float(pitch), float(roll))
     T[:3, 3] = origin
     return T
@@ -224,6 +227,8 @@ def rest_on_ground(
     its three ``contacts`` (3, 3) (body frame, m) on ``terrain`` (None = the plane z = 0)."""
     t = _FLAT if terrain is None else terrain
     c = np.ascontiguousarray(contacts, dtype=np.float64)
+    from scenes import field_kernel as kernel
+
     pitch, roll, oz, ok = kernel.rest_ground(t.kx, t.ky, t.phase, t.amp, c, yaw_rad, x_m, y_m)
     if not ok:
         raise ValueError("rest_on_ground: the supports found no resting pose on the terrain")
@@ -245,6 +250,8 @@ def rest_hitched(
     w = np.ascontiguousarray(wheels, dtype=np.float64)
     e = np.ascontiguousarray(eye, dtype=np.float64)
     d = np.ascontiguousarray(drawbar_world_m, dtype=np.float64)
+    from scenes import field_kernel as kernel
+
     pitch, roll, ok = kernel.rest_hitched(t.kx, t.ky, t.phase, t.amp, w, e, d, yaw_rad)
     if not ok:
         raise ValueError("rest_hitched: the supports found no resting pose on the terrain")
@@ -312,6 +319,8 @@ class Field:
         # The table runs a second past both ends of the run, so that the poses a
         # moment before t = 0 or after the end (an exposure's sub-frames) are defined.
         self._s_end = s.ground_speed_mps * (s.duration_s + 1.0)
+        from scenes import field_kernel as kernel
+
         self._yaw_table = kernel.cart_yaw_table(
             self._weave_amps,
             self._weave_lambdas,
@@ -351,6 +360,8 @@ class Field:
 
     def weave(self, s_m: float) -> tuple[float, float]:
         """(lateral offset m, heading rad) of the tractor after ``s_m`` of travel."""
+        from scenes import field_kernel as kernel
+
         y, dy = kernel.weave_offset(self._weave_amps, self._weave_lambdas, self._weave_phases, s_m)
         return float(y), math.atan(dy)
 
@@ -360,6 +371,8 @@ class Field:
         nodes (error O(step⁴), like the table's)."""
         if not self.articulated:
             return 0.0
+        from scenes import field_kernel as kernel
+
         return float(
             kernel.cart_yaw_at(
                 self._yaw_table,
@@ -400,6 +413,8 @@ class Field:
         travelled = s.ground_speed_mps * t_s
         dy, tractor_yaw = self.weave(travelled)
         cart_yaw = self.cart_yaw(travelled) if self.articulated else tractor_yaw
+        from scenes import field_kernel as kernel
+
         poses, points, ok = kernel.field_poses(
             t.kx,
             t.ky,
@@ -444,4 +459,6 @@ class Field:
         """The boot swung about the pivot by the vibration at ``t_s``."""
         vertical, lateral = self.vibration_angles(t_s)
         up = np.ascontiguousarray(T_world_combine[:3, 2])
+        from scenes import field_kernel as kernel
+
         return kernel.swing(pivot, boot, up, vertical, lateral)

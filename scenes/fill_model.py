@@ -26,10 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage, special
 
 from scenes.constants import FILL_CELL_M
-from scenes.fill_kernel import continue_past_wall, make_work, pour_kernel, relax_slopes
 from scenes.heightmap import Heightmap
 from scenes.specs import CartSpec, GrainSpec
 from scenes.trajectory import stream_impact
@@ -201,6 +199,8 @@ class GrainFillModel:
         self._poured_m3 = 0.0
         self._spilled_m3 = 0.0
         self._jostle_weights: dict[float, np.ndarray] = {}
+        from scenes.fill_kernel import make_work
+
         self._work = make_work(self._interior_flat.size)
         self._relax_queued = np.zeros(self._interior_flat.size, dtype=bool)
         self._relax_work = np.empty(self._interior_flat.size, dtype=np.int64)
@@ -372,6 +372,8 @@ class GrainFillModel:
         ``seed``. Returns (touched (n,) int64 flat indices of cells that received grain,
         added (n,) float64 thickness each received in m — on ground cells, spilled —,
         the first cone's offset Δh in m, the number of cones poured)."""
+        from scenes.fill_kernel import pour_kernel
+
         return pour_kernel(
             flat,
             self._interior_flat,
@@ -417,6 +419,8 @@ class GrainFillModel:
         return surface, in_wall
 
     def _continue_past_wall(self) -> None:
+        from scenes.fill_kernel import continue_past_wall
+
         continue_past_wall(
             self._height.ravel(),
             self._interior_flat,
@@ -431,6 +435,10 @@ class GrainFillModel:
             self._jostle(self._jostle_sigma_m * math.sqrt(duration_s))
 
     def _jostle(self, sigma_m: float) -> None:
+        from scipy import ndimage
+
+        from scenes.fill_kernel import relax_slopes
+
         sigma_cells = sigma_m / self.cell_m
         if sigma_cells < _MIN_JOSTLE_SIGMA_CELLS:
             return
@@ -465,6 +473,8 @@ def discrete_gaussian(sigma_cells: float) -> np.ndarray:
     """Taps of the discrete Gaussian kernel T(n, t) = e^(-t) I_n(t) with t = σ² (cells²):
     the discrete analogue of Eq. 3.9, whose variance is exactly σ² and which composes
     exactly (T(t1) * T(t2) = T(t1 + t2)). Separable: filter x, then y."""
+    from scipy import special
+
     t = sigma_cells * sigma_cells
     radius = max(1, math.ceil(8.0 * sigma_cells + 8.0))
     n = np.arange(-radius, radius + 1)

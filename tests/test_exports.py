@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LAZY_PACKAGES = ("render", "sensors")
+LAZY_PACKAGES = ("scenes", "render", "sensors")
 #: Modules a light import must not load (the renderers, OpenCV, Open3D, and the SciPy
 #: signal processing the lens and image-formation modules use: ~1.5 s of start-up).
 HEAVY = (

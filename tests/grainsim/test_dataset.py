@@ -123,6 +123,7 @@ def test_layout_manifest_and_card(reference):
                     "depth.png",
                     "disparity.png",
                     "labels.png",
+                    "labels_colour.png",
                     "calib.json",
                     "calib.txt",
                 )
@@ -164,9 +165,9 @@ def test_load_gives_frames_back_as_arrays(reference):
     assert np.max(np.abs(ipm.disparity_px[valid] - expected)) <= 0.5 / 256 + 1e-4
     # the depth PNG decodes to the depth within its 1/256 m step
     depth_png = f.meta["file_ipm_depth.png"]
-    from grainsim.datasets import _png, kitti_decode
+    from grainsim.datasets import _kitti_png, kitti_decode
 
-    decoded = kitti_decode(_png(reference / depth_png))
+    decoded = kitti_decode(_kitti_png(reference / depth_png))
     ok = np.isfinite(decoded)
     assert np.max(np.abs(decoded[ok] - ipm.depth_m[ok])) <= 0.5 / 256 + 1e-4
     lidar = f.lidar["benchmark"]

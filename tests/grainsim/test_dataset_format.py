@@ -85,14 +85,26 @@ def test_the_files_are_coded_as_the_module_says(dataset: Path) -> None:
     with np.load(folder / fmt.HEIGHTMAP_FILE) as h:
         assert list(h.keys()) == list(fmt.HEIGHTMAP_ARRAYS)
     assert tuple(read_pcd(folder / fmt.lidar_file("benchmark"))) == fmt.LIDAR_FIELDS
-    with Image.open(folder / fmt.camera_file("ipm", "labels.png")) as labels:
-        assert labels.mode == "P"
-        palette = np.asarray(labels.getpalette(), dtype=np.uint8).reshape(-1, 3)
-    np.testing.assert_array_equal(palette, fmt.label_palette())
+    labels_png = folder / fmt.camera_file("ipm", "labels.png")
+    with Image.open(labels_png) as labels:
+        assert labels.mode == "L"
+        ids_pil = np.asarray(labels)
+    # Cityscapes-style labelIds: OpenCV and PIL both return the ids, which the loader gives.
+    ids_cv2 = cv2.imread(str(labels_png), cv2.IMREAD_UNCHANGED)
+    frame = load(dataset)[0]
+    ids = frame.stereo["ipm"].labels
+    assert (ids_cv2.dtype, ids_cv2.shape) == (np.uint8, (36, 64))
+    np.testing.assert_array_equal(ids_cv2, ids)
+    np.testing.assert_array_equal(ids_pil, ids)
+    assert {int(Label.CART), int(Label.GRAIN)} <= set(np.unique(ids).tolist())
+    with Image.open(folder / fmt.camera_file("ipm", "labels_colour.png")) as picture:
+        assert picture.mode == "RGB"
+        colours = np.asarray(picture)
+    for label, colour in LABEL_COLOURS.items():
+        assert (colours[ids == int(label)] == colour).all()
     depth = np.load(folder / fmt.camera_file("ipm", "depth.npy"))
     coded = cv2.imread(str(folder / fmt.camera_file("ipm", "depth.png")), cv2.IMREAD_UNCHANGED)
     np.testing.assert_array_equal(coded, fmt.kitti_uint16(depth))
-    frame = load(dataset)[0]
     np.testing.assert_array_equal(frame.stereo["ipm"].depth_m, depth)
     assert set(frame.lidar) == {"benchmark"}
 

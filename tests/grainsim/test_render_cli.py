@@ -7,11 +7,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from PIL import Image
 
 from grainsim.cli import EXIT_BAD_INPUT
+from grainsim.dataset_format import RENDER_FILE_SUFFIXES, kitti_uint16
 from render.geometry import LABEL_COLOURS, Label
 
 
@@ -33,13 +35,7 @@ def test_render_writes_colour_depth_labels_and_legend(rendered: tuple[Path, str]
     out, stdout = rendered
     stem = "chase_t0100.00"
     names = {p.name for p in out.iterdir()}
-    expected = {
-        f"{stem}_rgb.png",
-        f"{stem}_depth.npy",
-        f"{stem}_depth.png",
-        f"{stem}_labels.png",
-        f"{stem}_labels_legend.json",
-    }
+    expected = {f"{stem}_{suffix}" for suffix in RENDER_FILE_SUFFIXES}
     assert names == expected
     for name in expected:
         assert f"wrote {out / name}" in stdout
@@ -48,15 +44,26 @@ def test_render_writes_colour_depth_labels_and_legend(rendered: tuple[Path, str]
     depth = np.load(out / f"{stem}_depth.npy")
     assert depth.shape == (720, 1280)
     assert depth.dtype == np.float32
+    # _depth.png means what it means in a dataset: KITTI uint16 of the same depth.
+    coded = cv2.imread(str(out / f"{stem}_depth.png"), cv2.IMREAD_UNCHANGED)
+    assert coded.dtype == np.uint16
+    np.testing.assert_array_equal(coded, kitti_uint16(depth))
+    with Image.open(out / f"{stem}_depth_colour.png") as picture:
+        assert picture.mode == "RGB"
+        assert not np.asarray(picture)[np.isnan(depth)].any()  # no hit is black
+    # _labels.png holds the ids as grey values, read alike by OpenCV and PIL.
+    labels = cv2.imread(str(out / f"{stem}_labels.png"), cv2.IMREAD_UNCHANGED)
+    assert (labels.dtype, labels.shape) == (np.uint8, (720, 1280))
     with Image.open(out / f"{stem}_labels.png") as labels_png:
-        assert labels_png.mode == "P"
-        labels = np.asarray(labels_png)
-        palette = np.asarray(labels_png.getpalette()[: 3 * len(Label)]).reshape(-1, 3)
+        assert labels_png.mode == "L"
+        np.testing.assert_array_equal(np.asarray(labels_png), labels)
     # Sky exactly where there is no depth; the cart, grain and combine are in view.
     np.testing.assert_array_equal(labels == Label.SKY, np.isnan(depth))
     assert {Label.CART, Label.GRAIN, Label.COMBINE, Label.AUGER} <= set(np.unique(labels))
+    with Image.open(out / f"{stem}_labels_colour.png") as picture:
+        colours = np.asarray(picture)
     for label in Label:
-        assert tuple(palette[int(label)]) == LABEL_COLOURS[label]
+        assert (colours[labels == int(label)] == LABEL_COLOURS[label]).all()
     legend = json.loads((out / f"{stem}_labels_legend.json").read_text(encoding="utf-8"))
     assert legend[str(int(Label.GRAIN))]["name"] == "grain"
 
