@@ -26,6 +26,12 @@ import numpy as np
 OPACITY_UNITS = float(2**40)
 
 
+@numba.njit(cache=True, inline="always")
+def _widen(box: np.ndarray, y: int, x: int) -> None:
+    box[0], box[1] = min(box[0], y), max(box[1], y)
+    box[2], box[3] = min(box[2], x), max(box[3], x)
+
+
 @numba.njit(cache=True)
 def add_particles(
     log_t: np.ndarray,
@@ -34,9 +40,11 @@ def add_particles(
     radii: np.ndarray,
     opacity: np.ndarray,
     max_opacity: float,
+    box: np.ndarray,
 ) -> None:
     """Adds log(1 − α · coverage) of each particle, in order, to ``log_t`` (canvas, float64)
-    and marks the pixels it reaches in ``touched``. Coverage as
+    and marks the pixels it reaches in ``touched``, widening ``box`` ((4,) int64: first
+    and last row, first and last column) to hold them. Coverage as
     :func:`sensors.lens_dust._rasterise_log_transmission` defines it: radius ≥ 1 px, the
     ramp clip(R + 0.5 − d, 0, 1) over the pixels within ceil(R + 0.5) of the rounded
     centre; smaller, the area π R² splatted bilinearly onto four pixels."""
@@ -56,6 +64,7 @@ def add_particles(
                     if 0 <= iy < h and 0 <= ix < w and v > 0.0:
                         log_t[iy, ix] += math.log1p(-min(v, max_opacity))
                         touched[iy, ix] = True
+                        _widen(box, iy, ix)
         else:
             n = math.ceil(r + 0.5)
             px0, py0 = int(np.rint(cx)), int(np.rint(cy))
@@ -70,6 +79,7 @@ def add_particles(
                     if v > 0.0:
                         log_t[iy, ix] += math.log1p(-min(v, max_opacity))
                         touched[iy, ix] = True
+                        _widen(box, iy, ix)
 
 
 @numba.njit(cache=True)
@@ -85,6 +95,7 @@ def rescatter(
     part_c: np.ndarray,
     runs: np.ndarray,
     parts: np.ndarray,
+    box: np.ndarray,
 ) -> None:
     """For every ``touched`` canvas pixel: its dirt opacity share (the opacity the dirt
     adds over the lens's own dust, T_base · (1 − exp(log_t)), in :data:`OPACITY_UNITS`,
@@ -93,12 +104,13 @@ def rescatter(
     (H, W) the partial pixels' shares. Disk row i spans columns j of ``run_lo[i]`` to
     ``run_hi[i]`` (none when ``run_lo[i] > run_hi[i]``) at coverage 1 and the partial
     columns ``part_j[part_start[i]:part_start[i + 1]]`` at coverage ``part_c``. Canvas
-    pixel (y, x) reaches image pixel (y − i, x − j). Clears ``touched``."""
-    ch, cw = log_t.shape
+    pixel (y, x) reaches image pixel (y − i, x − j). Only the pixels in ``box`` (first
+    and last row, first and last column, as :func:`add_particles` widens it) are looked
+    at. Clears ``touched``."""
     h, w = parts.shape
     rows = run_lo.shape[0]
-    for y in range(ch):
-        for x in range(cw):
+    for y in range(box[0], box[1] + 1):
+        for x in range(box[2], box[3] + 1):
             if not touched[y, x]:
                 continue
             touched[y, x] = False

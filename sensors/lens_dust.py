@@ -502,6 +502,8 @@ class DirtLayer:
             raise ValueError("dirt particles need finite (n, 2) centres and (n,) radii >= 0 px")
         if opacity is None:
             opacity = self.opacity if self.opacity is not None else float(self._lens.opacity[0])
+        canvas = self._log_t.shape
+        box = np.array([canvas[0], -1, canvas[1], -1], dtype=np.int64)
         add_particles(
             self._log_t,
             self._touched,
@@ -509,6 +511,7 @@ class DirtLayer:
             radii,
             np.full(len(radii), float(opacity)),
             _MAX_OPACITY,
+            box,
         )
         rescatter(
             self._transmission,
@@ -522,6 +525,7 @@ class DirtLayer:
             self._part_c,
             self._runs,
             self._parts,
+            box,
         )
         self.count += len(radii)
 

@@ -585,10 +585,10 @@ def velocity_blur_reading(
         bounds = np.array([rows.start, rows.stop, cols.start, cols.stop], dtype=np.int64)
     reach = np.empty((depth.shape[0], 4), dtype=np.int64)
     _velocity_kernel(arr, depth, ids, k_at, moves, k_to, _check_taps(taps), bounds, out, reach)
-    rows = reach[bounds[0] : bounds[1]]
+    used = reach[bounds[0] : bounds[1]]
     read = (
-        slice(int(rows[:, 2].min()), int(rows[:, 3].max()) + 1),
-        slice(int(rows[:, 0].min()), int(rows[:, 1].max()) + 1),
+        slice(int(used[:, 2].min()), int(used[:, 3].max()) + 1),
+        slice(int(used[:, 0].min()), int(used[:, 1].max()) + 1),
     )
     return out, read
 
