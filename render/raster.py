@@ -125,6 +125,11 @@ SHADOW_DISTANCE_M = 40.0
 
 #: Slope-scaled depth offset of the shadow pass (glPolygonOffset factor, units).
 SHADOW_POLYGON_OFFSET = (1.5, 2.0)
+#: Parts drawn in the images but not into the sun's shadow map (chosen: the rising dust's
+#: particles stand for a diffuse cloud; the few-centimetre hard shadows each would cast
+#: are no better a model of the cloud's dimming of the sunlight, which is left out, and
+#: drawing them costs as much as the rest of the shadow pass).
+SHADOWLESS_PARTS = ("plume",)
 
 #: Framebuffers kept, one per image size and view slot (least recently used ones are
 #: freed; chosen: a stereo pair and a LiDAR's images at two sizes).
@@ -583,8 +588,10 @@ class Rasterizer:
         gl.glDisable(gl.GL_SCISSOR_TEST)
         shadow: ShadowFit | None = None
         lit = [view for view in frames if "rgb" in view.asked]
-        if rig is not None and rig.has_sun and rig.shadows and drawn and lit:
-            shadow = self._shadow_pass(gl, drawn, lit, box, rig)
+        casters = [(part, entry) for part, entry in drawn if part.name not in SHADOWLESS_PARTS]
+        if rig is not None and rig.has_sun and rig.shadows and casters and lit:
+            caster_box = self._scene_box([entry for _, entry in casters])
+            shadow = self._shadow_pass(gl, casters, lit, caster_box, rig)
 
         targets = []
         for slot, view in enumerate(frames):

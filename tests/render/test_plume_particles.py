@@ -205,3 +205,24 @@ def test_the_densest_plume_renders_finite_images_depth_and_labels() -> None:
     assert np.any(out["labels"] == Label.DUST)
     np.testing.assert_array_equal(out["labels"] == Label.SKY, np.isnan(out["depth"]))
     assert np.all(np.isfinite(out["depth"][out["labels"] != Label.SKY]))
+
+
+def test_the_plume_casts_no_shadow() -> None:
+    """The plume's particles are drawn but cast no shadow: every pixel that does not show
+    a dust particle is the same with and without them (the shadow map and its fit do not
+    see them)."""
+    world = _one_puff(20_000)
+    cam = PinholeCamera.from_hfov(96, 64, 100.0, mount_pose(SCENARIO.camera("ipm").mount, world))
+    with_plume = build_scene(world, [cam])
+    assert "plume" in [p.name for p in with_plume.parts]
+    without = build_scene(world, [cam])
+    without.parts[:] = [p for p in without.parts if p.name != "plume"]
+    raster = Rasterizer()
+    a = raster.render(world, cam, ("rgb", "labels"), scene=with_plume)
+    assert raster.last_frame is not None
+    assert raster.last_frame.shadow_pass
+    b = raster.render(world, cam, ("rgb", "labels"), scene=without)
+    dust = a["labels"] == Label.DUST
+    assert dust.sum() > 50
+    assert not np.any(b["labels"] == Label.DUST)
+    np.testing.assert_array_equal(a["rgb"][~dust], b["rgb"][~dust])
