@@ -61,8 +61,12 @@ synthetic points with one long side left out: 26 cm and 3.3° off).
 **Stereo geometry.** Long rims parallel to the stereo baseline are edges along the
 epipolar lines and give SGBM nothing to match: with the default scenario's auger mount
 (the cart's x along the left camera's x) the far long rim reads the ground's disparity
-and the fit reports ``one_long_side``. A camera rolled about its optical axis by a few
-tens of degrees sees both long rims as slanted edges.
+and the points alone report ``one_long_side``. Given the left image, :func:`fit_rim` also
+fits the rim's edges in it (:mod:`ipm_eval.perception.rim_edges`): the coarse search adds
+the image's strong edges laid on the prior's rim plane and refines its best
+:data:`ACQUIRE_EDGE_CANDIDATES` candidates (the one with the most edge inliers wins), the
+Gauss-Newton adds the edge residuals to the points', a side whose edges are found counts
+as seen, and a side whose edges are in view but not found does not, whatever its points.
 
 :class:`RimTracker` holds the state between frames (``acquire``, ``track``, ``lost``).
 """
@@ -76,6 +80,20 @@ from typing import Literal
 import numba
 import numpy as np
 
+from ipm_eval.perception.rim_edges import (
+    EDGE_SIGMAS_PX,
+    EDGES,
+    NEAREST_FROM_STAGE,
+    SEARCH_RANGES_PX,
+    EdgeEquations,
+    RimImage,
+    camera_above_rim,
+    edge_normal_equations,
+    edge_polarity,
+    edge_samples,
+    rim_plane_edge_points,
+    search_edges,
+)
 from scenes.running_gear import RIM_LIP_OUT_M, cart_wall_m
 from scenes.specs import CartSpec
 from sensors.stereo import StereoCamera
@@ -161,6 +179,27 @@ JUMP_SLACK_DEG = 1.0
 #: Margin of :func:`rim_region_cart` beyond the wall tops when tracking, m (chosen: the
 #: widest gate plus a jump-limit move at 10 Hz).
 TRACK_REGION_MARGIN_M = 0.6
+#: Candidates of the coarse search refined when acquiring with the image, and how far apart
+#: they must be, m or deg. Chosen: the ring slid along the cart onto the spout or the grain
+#: can outscore the true pose on the coarse raster; refined, the edges tell them apart (the
+#: fit with the most inliers wins), at ~15 ms a candidate. 0.5 m and 4° separate the
+#: coarse search's distinct peaks from its neighbouring cells.
+ACQUIRE_EDGE_CANDIDATES = 4
+CANDIDATE_SEPARATION_M = 0.5
+CANDIDATE_SEPARATION_DEG = 4.0
+#: Weight of one edge pixel laid on the rim plane in the coarse search, against 1 for a
+#: stereo point (chosen: a visible rim edge gives 1–2 Canny pixels per image column, a wall
+#: top 3–6 stereo points per column at stride 2, so edges count about as much as points).
+EDGE_COARSE_WEIGHT = 1.0
+#: Least edge inliers (:mod:`ipm_eval.perception.rim_edges`) on the found edges of a side
+#: for it to count as seen, and on all sides for a fit. Chosen: 20 samples are 160 px of a
+#: projected edge, ~1.5 m of a rim 6 m away.
+MIN_SIDE_EDGE_INLIERS = 20
+MIN_EDGE_INLIERS = 60
+#: Largest RMS distance of the edge inliers from their predictions in a good fit, px.
+#: Chosen: the inliers lie within ``rim_edges.EDGE_INLIER_PX`` (1.5 px), so edges found at
+#: random in that window read 0.87 px; a fitted rim's measured 0.3–0.5 px.
+MAX_EDGE_RMS_PX = 0.7
 
 #: Why a fit is or is not usable (module docstring).
 FitReason = Literal[
@@ -170,6 +209,7 @@ FitReason = Literal[
     "one_long_side",
     "ends_not_seen",
     "residual",
+    "edge_residual",
 ]
 #: The search of :func:`fit_rim`: the coarse search and refinement, or refinement only.
 Search = Literal["acquire", "track"]
@@ -380,7 +420,13 @@ class RimFit:
     (NaN when there are none). side_inliers: (4,) int inliers on each side of
     :data:`SIDES` (−y, +y, −x, +x). n_band_points: points within the band before the fit.
     coarse_score: the coarse search's best score (NaN for ``track``). iterations:
-    Gauss-Newton iterations run.
+    Gauss-Newton iterations run. With the image (:mod:`ipm_eval.perception.rim_edges`):
+    edge_side_inliers: (4,) int edge inliers on the found edges of each side;
+    n_edge_inliers: all edge inliers; edge_rms_px: their RMS distance from the prediction,
+    px (NaN when there are none); n_edge_samples: the edge samples in the image;
+    edge_sides_missed: (4,) bool the sides whose edges were in view and not found
+    (:meth:`~ipm_eval.perception.rim_edges.EdgeEquations.sides_missed`), which do not count
+    as seen whatever their points.
     """
 
     T_cam_cart: np.ndarray | None
@@ -392,6 +438,11 @@ class RimFit:
     n_band_points: int
     coarse_score: float = math.nan
     iterations: int = 0
+    edge_side_inliers: tuple[int, int, int, int] = (0, 0, 0, 0)
+    n_edge_inliers: int = 0
+    edge_rms_px: float = math.nan
+    n_edge_samples: int = 0
+    edge_sides_missed: tuple[bool, bool, bool, bool] = (False, False, False, False)
 
 
 def fit_rim(
@@ -400,15 +451,21 @@ def fit_rim(
     T_cam_cart_prior: np.ndarray,
     search: Search,
     depth_noise_per_m: float = 0.0,
+    left_grey: np.ndarray | None = None,
+    stereo: StereoCamera | None = None,
 ) -> RimFit:
-    """Fit the cart's rim ring to left-camera-frame points (module docstring).
+    """Fit the cart's rim ring to left-camera-frame points and, given the left image, to
+    the rim's edges in it (module docstring).
 
     points_cam: (n, 3) float m, OpenCV axes (:func:`rim_points`). T_cam_cart_prior: (4, 4)
     float prior cart pose in the camera frame, m: the GNSS hint (``acquire``: within
     :data:`ACQUIRE_RADIUS_M` and :data:`ACQUIRE_YAW_RANGE_DEG`, any pitch and roll the
     band holds) or the previous estimate (``track``: within the first tracking gate).
     depth_noise_per_m: σ_Z / Z², 1/m (:func:`stereo_depth_noise_per_m`); 0 weighs every
-    point by the floor :data:`POINT_SIGMA_M` alone.
+    point by the floor :data:`POINT_SIGMA_M` alone. left_grey: (H, W) uint8 grey left
+    image of ``stereo`` (the rectified rig the points come from); both or neither. With
+    them the edges are used whenever the prior puts the camera above the rim plane
+    (:func:`~ipm_eval.perception.rim_edges.camera_above_rim`).
     """
     pts = _check_points(points_cam)
     T_prior = _check_pose(T_cam_cart_prior, "T_cam_cart_prior")
@@ -418,52 +475,167 @@ def fit_rim(
         raise ValueError(
             f"depth_noise_per_m must be a finite value >= 0, got {depth_noise_per_m!r}"
         )
+    if (left_grey is None) != (stereo is None):
+        raise ValueError(
+            "left_grey and stereo must be given together (the left image and its rig), "
+            f"got left_grey {'None' if left_grey is None else 'set'} and stereo "
+            f"{'None' if stereo is None else 'set'}"
+        )
+    image = None
+    if left_grey is not None and stereo is not None:
+        image = RimImage.from_rig(left_grey, stereo)
+        if not camera_above_rim(T_prior, cart):
+            image = None
     acquire = search == "acquire"
     band = ACQUIRE_BAND_M if acquire else TRACK_BAND_M
     first = 0 if acquire else TRACK_FIRST_GATE
     margin = (ACQUIRE_RADIUS_M if acquire else 0.0) + GATES_M[first]
     q, depth = ring_band_points(pts, cart, T_prior, band, margin)
     n_band = len(q)
-    if n_band < MIN_RIM_POINTS:
+    if n_band < MIN_RIM_POINTS and image is None:
         return RimFit(None, False, "too_few_rim_points", 0, math.nan, (0, 0, 0, 0), n_band)
-    T = T_prior
-    score = math.nan
-    if acquire:
-        D, score = _coarse_search(q, cart)
-        T = T_prior @ D
-        q = _apply(_inverse(D), q)
     sigma = np.sqrt(POINT_SIGMA_M**2 + (depth_noise_per_m * depth * depth) ** 2)
-    E, iterations = _refine(q, sigma, cart, first)
+    if not acquire:
+        return _fit_from(q, sigma, T_prior, math.nan, cart, first, image, n_band)
+    weights = np.ones(n_band)
+    coarse = q
+    if image is not None:
+        on_plane, _ = ring_band_points(
+            rim_plane_edge_points(image, T_prior, cart), cart, T_prior, band, margin
+        )
+        coarse = np.concatenate([q, on_plane])
+        weights = np.concatenate([weights, np.full(len(on_plane), EDGE_COARSE_WEIGHT)])
+    if not len(coarse):
+        return _fit_from(q, sigma, T_prior, math.nan, cart, first, image, n_band)
+    candidates = _coarse_search(
+        coarse, cart, weights, 1 if image is None else ACQUIRE_EDGE_CANDIDATES
+    )
+    fits = [
+        _fit_from(_apply(_inverse(D), q), sigma, T_prior @ D, score, cart, first, image, n_band)
+        for D, score in candidates
+    ]
+    return max(fits, key=lambda f: (f.ok, f.n_edge_inliers, f.n_inliers))
+
+
+def _fit_from(
+    q: np.ndarray,
+    sigma: np.ndarray,
+    T: np.ndarray,
+    score: float,
+    cart: CartSpec,
+    first: int,
+    image: RimImage | None,
+    n_band: int,
+) -> RimFit:
+    """The fit refined from the pose ``T`` (the band points ``q`` in its cart frame, their
+    σ ``sigma``), from stage ``first``, with the image's edges when ``image`` is set."""
+    edge_term = None if image is None else _EdgeTerm(image, T, cart)
+    E, iterations = _refine(q, sigma, cart, first, edge_term)
     last = len(GATES_M) - 1
     _, _, counts, sum_wr2, sum_w = _accumulate(
-        q, sigma, _inverse(E), _geometry(cart), GATES_M[last], HEIGHT_GATES_M[last], True
+        q,
+        sigma,
+        _inverse(E),
+        _geometry(cart),
+        GATES_M[last],
+        HEIGHT_GATES_M[last],
+        True,
     )
     T = T @ E
     sides = (int(counts[0]), int(counts[1]), int(counts[2]), int(counts[3]))
     n_in = int(counts.sum())
     rms = math.sqrt(sum_wr2 / sum_w) if sum_w > 0.0 else math.nan
-    reason = _reason(n_in, sides, rms)
-    return RimFit(T, reason == "ok", reason, n_in, rms, sides, n_band, score, iterations)
+    if edge_term is None:
+        reason = _reason(n_in, sides, rms)
+        return RimFit(T, reason == "ok", reason, n_in, rms, sides, n_band, score, iterations)
+    eq = edge_term.equations(E, last)
+    edge_sides = eq.side_inliers()
+    edge_rms = math.sqrt(eq.sum_r2_px2 / eq.n_inliers) if eq.n_inliers else math.nan
+    missed = eq.sides_missed()
+    reason = _reason(n_in, sides, rms, edge_sides, eq.n_inliers, edge_rms, missed)
+    return RimFit(
+        T,
+        reason == "ok",
+        reason,
+        n_in,
+        rms,
+        sides,
+        n_band,
+        score,
+        iterations,
+        edge_sides,
+        eq.n_inliers,
+        edge_rms,
+        int(eq.edge_samples.sum()),
+        missed,
+    )
 
 
-def _reason(n_inliers: int, sides: tuple[int, int, int, int], rms: float) -> FitReason:
-    if n_inliers < MIN_RIM_POINTS:
+def _reason(
+    n_inliers: int,
+    sides: tuple[int, int, int, int],
+    rms: float,
+    edge_sides: tuple[int, int, int, int] = (0, 0, 0, 0),
+    n_edge_inliers: int = 0,
+    edge_rms_px: float = math.nan,
+    missed: tuple[bool, bool, bool, bool] = (False, False, False, False),
+) -> FitReason:
+    if n_inliers < MIN_RIM_POINTS and n_edge_inliers < MIN_EDGE_INLIERS:
         return "too_few_rim_points"
-    seen = [s >= MIN_SIDE_INLIERS for s in sides]
+    seen = [
+        (s >= MIN_SIDE_INLIERS or e >= MIN_SIDE_EDGE_INLIERS) and not m
+        for s, e, m in zip(sides, edge_sides, missed, strict=True)
+    ]
     if not (seen[0] or seen[1]):
         return "long_sides_not_seen"
     if not (seen[0] and seen[1]):
         return "one_long_side"
     if not (seen[2] or seen[3]):
         return "ends_not_seen"
-    if not rms <= MAX_RMS_RESIDUAL_M:
+    if n_inliers >= MIN_RIM_POINTS and not rms <= MAX_RMS_RESIDUAL_M:
         return "residual"
+    if n_edge_inliers >= MIN_EDGE_INLIERS and not edge_rms_px <= MAX_EDGE_RMS_PX:
+        return "edge_residual"
     return "ok"
 
 
-def _coarse_search(q: np.ndarray, cart: CartSpec) -> tuple[np.ndarray, float]:
-    """The best (yaw, x, y) offset of the ring against the band points ``q`` (prior cart
-    frame): ((4, 4) float64 offset D, the candidate being ``T_prior @ D``; its score)."""
+@dataclass
+class _EdgeTerm:
+    """The rim's edges in the image for one fit: the image, the pose ``T`` whose offset E
+    the Gauss-Newton refines (the fit being ``T @ E``) and the edges' polarity, measured
+    at the first stage (:mod:`ipm_eval.perception.rim_edges`)."""
+
+    image: RimImage
+    T: np.ndarray
+    cart: CartSpec
+    polarity: np.ndarray | None = None
+
+    def equations(self, E: np.ndarray, stage: int) -> EdgeEquations:
+        """The edge normal equations at the pose ``T @ E`` with the search of ``stage``."""
+        M = self.T @ E
+        samples = edge_samples(self.image, M, self.cart)
+        range_px = SEARCH_RANGES_PX[stage]
+        if self.polarity is None:
+            _, signed, found = search_edges(
+                self.image, samples, range_px, np.zeros(len(EDGES)), False
+            )
+            self.polarity = edge_polarity(samples, signed, found)
+        offset, _, found = search_edges(
+            self.image, samples, range_px, self.polarity, stage >= NEAREST_FROM_STAGE
+        )
+        return edge_normal_equations(
+            samples, offset, found, M, self.image, range_px, EDGE_SIGMAS_PX[stage]
+        )
+
+
+def _coarse_search(
+    q: np.ndarray, cart: CartSpec, weights: np.ndarray | None = None, n_candidates: int = 1
+) -> list[tuple[np.ndarray, float]]:
+    """The best (yaw, x, y) offsets of the ring against the band points ``q`` (prior cart
+    frame), each point counted with its weight (default 1): up to ``n_candidates`` of
+    (the (4, 4) float64 offset D, the candidate being ``T_prior @ D``; its score), best
+    first, each at least :data:`CANDIDATE_SEPARATION_M` or :data:`CANDIDATE_SEPARATION_DEG`
+    from the better ones."""
     from scipy.signal import fftconvolve
 
     c = COARSE_CELL_M
@@ -482,7 +654,8 @@ def _coarse_search(q: np.ndarray, cart: CartSpec) -> tuple[np.ndarray, float]:
     r = math.ceil(ACQUIRE_RADIUS_M / c)
     ax_cells, ay_cells = kx + r, ky + r
     n_yaw = round(ACQUIRE_YAW_RANGE_DEG / ACQUIRE_YAW_STEP_DEG)
-    best = (-math.inf, 0.0, 0.0, 0.0)
+    peaks: list[tuple[float, float, float, float]] = []
+    suppress = math.ceil(CANDIDATE_SEPARATION_M / c)
     for k in range(-n_yaw, n_yaw + 1):
         theta = math.radians(k * ACQUIRE_YAW_STEP_DEG)
         ct, st = math.cos(theta), math.sin(theta)
@@ -493,18 +666,36 @@ def _coarse_search(q: np.ndarray, cart: CartSpec) -> tuple[np.ndarray, float]:
         j = np.rint(yr / c).astype(np.int64) + ay_cells
         keep = (i >= 0) & (i <= 2 * ax_cells) & (j >= 0) & (j <= 2 * ay_cells)
         raster = np.zeros((2 * ax_cells + 1, 2 * ay_cells + 1))
-        np.add.at(raster, (i[keep], j[keep]), 1.0)
+        np.add.at(raster, (i[keep], j[keep]), 1.0 if weights is None else weights[keep])
         scores = fftconvolve(raster, flipped, mode="valid")
-        a, b = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        if scores[a, b] > best[0]:
+        for _ in range(n_candidates):
+            a, b = np.unravel_index(int(np.argmax(scores)), scores.shape)
+            if not np.isfinite(scores[a, b]):
+                break
             ox, oy = float(a - r) * c, float(b - r) * c
-            best = (float(scores[a, b]), theta, ct * ox - st * oy, st * ox + ct * oy)
-    score, theta, tx, ty = best
-    D = np.eye(4)
-    ct, st = math.cos(theta), math.sin(theta)
-    D[:2, :2] = [[ct, -st], [st, ct]]
-    D[:2, 3] = (tx, ty)
-    return D, score
+            peaks.append((float(scores[a, b]), theta, ct * ox - st * oy, st * ox + ct * oy))
+            scores[
+                max(a - suppress, 0) : a + suppress + 1, max(b - suppress, 0) : b + suppress + 1
+            ] = -math.inf
+    peaks.sort(key=lambda p: -p[0])  # stable: among equal scores the first yaw, then row
+    chosen: list[tuple[float, float, float, float]] = []
+    for p in peaks:
+        if all(
+            math.hypot(p[2] - o[2], p[3] - o[3]) >= CANDIDATE_SEPARATION_M
+            or abs(math.degrees(p[1] - o[1])) >= CANDIDATE_SEPARATION_DEG
+            for o in chosen
+        ):
+            chosen.append(p)
+        if len(chosen) == n_candidates:
+            break
+    out = []
+    for score, theta, tx, ty in chosen:
+        D = np.eye(4)
+        ct, st = math.cos(theta), math.sin(theta)
+        D[:2, :2] = [[ct, -st], [st, ct]]
+        D[:2, 3] = (tx, ty)
+        out.append((D, score))
+    return out
 
 
 @numba.njit(cache=True)
@@ -516,6 +707,7 @@ def _accumulate(
     gate_m: float,
     gate_z_m: float,
     on_strip: bool,
+    max_inside_m: float = math.inf,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """One pass of the Gauss-Newton over the points ``q0`` (cart frame of the pose before
     the offset E), moved by ``E_inv``: the normal equations (H (6, 6), g (6,)) of the
@@ -529,7 +721,8 @@ def _accumulate(
     from the wall top (0 on it; such a point adds nothing to the lateral fit), and its
     height residual to the rim plane. It is an
     inlier within its gates: ``gate_m`` / ``gate_z_m`` or :data:`GATE_SIGMAS` of its σ
-    when larger, at most :data:`MAX_GATE_M` (or the height gate when larger).
+    when larger, at most :data:`MAX_GATE_M` (or the height gate when larger). Points more
+    than ``max_inside_m`` inside the interior are left out (grain at rim height).
     """
     hx, hy, w, rim = geometry[0], geometry[1], geometry[2], geometry[3]
     H = np.zeros((6, 6))
@@ -550,6 +743,8 @@ def _accumulate(
         long_side = abs(ay - hy - 0.5 * w) <= abs(ax - hx - 0.5 * w)
         a = ay if long_side else ax
         inner = hy if long_side else hx
+        if a < inner - max_inside_m:
+            continue
         if not on_strip:
             r = a - inner - 0.5 * w
         elif a < inner:
@@ -602,12 +797,18 @@ def _geometry(cart: CartSpec) -> np.ndarray:
 
 
 def _refine(
-    q0: np.ndarray, sigma: np.ndarray, cart: CartSpec, first_stage: int
+    q0: np.ndarray,
+    sigma: np.ndarray,
+    cart: CartSpec,
+    first_stage: int,
+    edges: _EdgeTerm | None = None,
 ) -> tuple[np.ndarray, int]:
     """Robust Gauss-Newton: the (4, 4) offset E of the pose (the fit being ``T @ E``) that
-    brings the points ``q0`` (cart frame of T) onto the wall tops, and the iterations run.
-    The stages before the last fit the wall tops' centre lines (one minimum, within a few
-    cm of the strips); the last fits the strips themselves."""
+    brings the points ``q0`` (cart frame of T) onto the wall tops and, with ``edges``, the
+    rim's edges onto those found in the image, and the iterations run. The stages before
+    the last fit the wall tops' centre lines (one minimum, within a few cm of the strips);
+    the last fits the strips themselves. Each stage searches the edges within its range of
+    ``rim_edges.SEARCH_RANGES_PX``."""
     geometry = _geometry(cart)
     E = np.eye(4)
     iterations = 0
@@ -623,7 +824,12 @@ def _refine(
                 HEIGHT_GATES_M[stage],
                 stage == last,
             )
-            if counts[:4].sum() < 6:
+            used = int(counts[:4].sum())
+            if edges is not None:
+                eq = edges.equations(E, stage)
+                H, g = H + eq.H, g + eq.g
+                used += eq.n_inliers
+            if used < 6:
                 return E, iterations
             H = H + RIDGE * max(float(np.max(np.diag(H))), 1e-300) * np.eye(6)
             xi = -np.linalg.solve(H, g)
@@ -747,17 +953,29 @@ class RimTracker:
         cart: CartSpec,
         hint_T_cam_cart: np.ndarray | None,
         dt_s: float,
+        left_grey: np.ndarray | None = None,
+        stereo: StereoCamera | None = None,
     ) -> TrackResult:
         """One frame (class docstring). points_cam: (n, 3) float m, left camera frame.
         hint_T_cam_cart: (4, 4) float GNSS hint of the cart pose in the camera frame, m,
-        or None. dt_s: time since the previous frame, s (>= 0)."""
+        or None. dt_s: time since the previous frame, s (>= 0). left_grey, stereo: the
+        frame's (H, W) uint8 grey left image and its rig, for the rim's edges (both or
+        neither, as for :func:`fit_rim`)."""
         pts = _check_points(points_cam)
         hint = None if hint_T_cam_cart is None else _check_pose(hint_T_cam_cart, "hint_T_cam_cart")
         if not (math.isfinite(dt_s) and dt_s >= 0.0):
             raise ValueError(f"dt_s must be a finite time >= 0 s, got {dt_s!r}")
         if self.state == "track":
             assert self.last_T_cam_cart is not None
-            fit = fit_rim(pts, cart, self.last_T_cam_cart, "track", self.depth_noise_per_m)
+            fit = fit_rim(
+                pts,
+                cart,
+                self.last_T_cam_cart,
+                "track",
+                self.depth_noise_per_m,
+                left_grey,
+                stereo,
+            )
             if not fit.ok or fit.T_cam_cart is None:
                 self.state = "lost"
                 return TrackResult("lost", fit, None, "fit_failed")
@@ -773,7 +991,10 @@ class RimTracker:
         priors = [T for T in (hint, self.last_T_cam_cart) if T is not None]
         if not priors:
             return TrackResult(self.state, None, None, "no_prior")
-        fits = [fit_rim(pts, cart, T, "acquire", self.depth_noise_per_m) for T in priors]
+        fits = [
+            fit_rim(pts, cart, T, "acquire", self.depth_noise_per_m, left_grey, stereo)
+            for T in priors
+        ]
         good = [f for f in fits if f.ok and f.T_cam_cart is not None]
         if not good:
             return TrackResult(self.state, fits[0], None, "fit_failed")

@@ -2,9 +2,10 @@
 
 Synthetic cases put points on the known rim ring of a cart at a known pose (a few degrees
 of pitch and roll), with grain heaped above the rim inside, the ground, the auger stream,
-Gaussian noise and outliers. The rendered case is the default scenario's IPM stereo camera
-at 1280 × 720, rolled 30° about its optical axis so that both long rims cross the epipolar
-lines (module docstring of :mod:`ipm_eval.perception.rim_tracker`).
+Gaussian noise and outliers. The rendered cases are the default scenario's IPM stereo camera
+at 1280 × 720 on its own mount, where the long rims run along the baseline and the far one
+is found by its edges in the image (:mod:`ipm_eval.perception.rim_edges`), and on a mount
+near the boot that sees only the far rim.
 """
 
 from __future__ import annotations
@@ -305,15 +306,15 @@ def test_pose_difference_is_translation_and_yaw() -> None:
 
 # -- on the renderer ------------------------------------------------------------------------
 
-#: Roll of the rendered IPM camera about its optical axis, deg (the module docstring:
-#: both long rims then cross the epipolar lines).
-RENDER_ROLL_DEG = 30.0
+#: The boot-side mount: near the boot, tilted toward the far rim (the near rim below the
+#: view, as seed Fig. 3.37 describes), along the tube and pitch.
+BOOT_ALONG_TUBE = 0.9
+BOOT_PITCH_DEG = 45.0
 
 
-@pytest.fixture(scope="module")
-def rendered():
-    """(cart, rig, camera-frame rim points, true T_cam_cart) of the default scenario at
-    t = 0 (a clean day frame), the IPM camera rolled by :data:`RENDER_ROLL_DEG`."""
+def _rendered(t_s: float, mount=None):
+    """(cart, rig, camera-frame rim points, grey left image, true T_cam_cart) of the
+    default scenario at ``t_s`` on its own IPM mount (or ``mount``)."""
     import scenes
     from ipm_eval.perception.disparity import MIN_TEXTURE_GREY, as_grey, blind_columns, textured
     from ipm_eval.perception.stereo_ipm import StereoIPM
@@ -321,38 +322,74 @@ def rendered():
 
     scenario = scenes.load_scenario("default")
     spec = scenario.camera("ipm")
-    spec = dataclasses.replace(
-        spec, mount=dataclasses.replace(spec.mount, roll_deg=RENDER_ROLL_DEG)
-    )
-    world, rig, left, right = _formed(scenario.world_at(0.0), spec)
+    if mount is not None:
+        spec = dataclasses.replace(spec, mount=mount)
+    world, rig, left, right = _formed(scenario.world_at(t_s), spec)
     config = StereoIPM().config
     grey_left, grey_right = as_grey(left, "left"), as_grey(right, "right")
     raw = config.matcher().compute(grey_left, grey_right)
     keep = textured(grey_left, MIN_TEXTURE_GREY)
     points = rim_points(raw, rig, scale=1 / 16, first_column=blind_columns(config), keep=keep)
     truth = np.linalg.inv(rig.left.T_world_cam) @ world.T_world_cart
-    return world.cart, rig, points, truth
+    return world.cart, rig, points, grey_left, truth
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    """The default unload at 120 s (a pile under the stream), on the default mount: the
+    long rims run along the baseline."""
+    return _rendered(120.0)
 
 
 def test_rendered_rim_meets_the_pose_target_from_a_far_hint(rendered) -> None:
-    """Both long rims and the front end in view: from a hint 1 m and 10° off (in the
-    cart's plane, with 10 cm of height error), translation within 2 cm and yaw within
-    0.5° (the issue's target; measured 0.55 cm and 0.04°), and tracking from there holds
-    it."""
-    cart, rig, points, truth = rendered
+    """Both long rims and the front end in view on the default mount: the points alone
+    cannot see the far rim (``one_long_side``); with the image's edges, from a hint 1 m
+    and 10° off (in the cart's plane, with 10 cm of height error), translation within 2 cm
+    and yaw within 0.5° (the issue's target; measured 0.4 cm and 0.02°), and tracking from
+    there holds it."""
+    cart, rig, points, grey, truth = rendered
     noise = stereo_depth_noise_per_m(rig)
-    for hint_offset in (_pose(1.0, 0.0, 0.1, 10.0), _pose(-0.7, 0.7, -0.1, -10.0)):
+    alone = fit_rim(points, cart, truth, "track", noise)
+    assert (alone.ok, alone.reason) == (False, "one_long_side")
+    for hint_offset in (_pose(1.0, 0.0, 0.1, 10.0), _pose(0.0, -1.0, -0.1, -10.0)):
         assert max(abs(hint_offset[0, 3]), abs(hint_offset[1, 3])) <= ACQUIRE_RADIUS_M
-        fit = fit_rim(points, cart, truth @ hint_offset, "acquire", noise)
+        fit = fit_rim(points, cart, truth @ hint_offset, "acquire", noise, grey, rig)
         assert fit.ok, fit
         assert fit.T_cam_cart is not None
         moved, yaw_err, tilt = _errors(fit.T_cam_cart, truth)
-        assert (moved < 0.02, yaw_err < 0.5) == (True, True), (moved, yaw_err)
-        assert tilt < 0.5
-        assert fit.side_inliers[0] > 30
-        assert fit.side_inliers[1] > 30
-        assert fit.side_inliers[3] > 30
-        tracked = fit_rim(points, cart, fit.T_cam_cart, "track", noise)
+        assert (moved < 0.02, yaw_err < 0.5, tilt < 0.5) == (True,) * 3, (moved, yaw_err, tilt)
+        assert fit.side_inliers[1] < 30  # the far rim: seen by its edges alone
+        assert fit.edge_side_inliers[1] >= 20
+        tracked = fit_rim(points, cart, fit.T_cam_cart, "track", noise, grey, rig)
         assert tracked.ok
         assert tracked.T_cam_cart is not None
-        assert _errors(tracked.T_cam_cart, truth)[0] < 0.02
+        moved, yaw_err, _ = _errors(tracked.T_cam_cart, truth)
+        assert (moved < 0.02, yaw_err < 0.5) == (True, True), (moved, yaw_err)
+    tracker = RimTracker(noise)
+    first = tracker.update(points, cart, truth @ _pose(1.0, 0.0, 0.1, 10.0), 0.2, grey, rig)
+    assert (first.state, first.event) == ("track", "acquired")
+    again = tracker.update(points, cart, None, 0.2, grey, rig)
+    assert (again.state, again.event) == ("track", "tracked")
+
+
+def test_boot_side_mount_sees_one_long_rim_and_reports_no_pose() -> None:
+    """Near the boot only the far rim is in view: never an ``ok`` pose, from any hint."""
+    import scenes
+
+    spec = scenes.load_scenario("default").camera("ipm")
+    mount = dataclasses.replace(spec.mount, along_tube=BOOT_ALONG_TUBE, pitch_deg=BOOT_PITCH_DEG)
+    cart, rig, points, grey, truth = _rendered(0.0, mount)
+    noise = stereo_depth_noise_per_m(rig)
+    for hint_offset in (
+        _pose(0.0, 0.0, 0.0, 0.0),
+        _pose(1.0, 0.0, 0.1, 10.0),
+        _pose(-0.7, 0.7, -0.1, -10.0),
+    ):
+        fit = fit_rim(points, cart, truth @ hint_offset, "acquire", noise, grey, rig)
+        assert not fit.ok, fit
+        assert fit.reason in ("one_long_side", "long_sides_not_seen", "ends_not_seen")
+
+
+def test_image_and_rig_come_together(cart: CartSpec, cloud: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="left_grey and stereo must be given together"):
+        fit_rim(cloud, cart, T_CAM_CART, "track", 0.0, np.zeros((4, 4), np.uint8), None)
