@@ -461,6 +461,7 @@ class Rasterizer:
         lights: LightRig | None = None,
         copy: bool = True,
         windows: Sequence[tuple[slice, slice] | None] | None = None,
+        one_pass: bool = False,
     ) -> list[dict[str, np.ndarray]]:
         """Render one frame of the same scene and lights for each of ``cameras`` (a
         stereo pair, a rig), as :meth:`render` does for one camera, with two differences:
@@ -474,8 +475,13 @@ class Rasterizer:
         those pixels are drawn and read back, each with the value it has in the whole
         image (the shadow map is still fitted to the whole views). With ``copy`` the
         other pixels are cleared (rgb 0, depth NaN, labels SKY); without it they hold
-        what the readback buffer last held. The other parameters are those of
-        :meth:`render`. Returns one dict per camera, in order.
+        what the readback buffer last held. ``one_pass``: a view that asks for ``rgb`` and
+        more draws them all in its one lit pass, nearest parts first, as a colour-only
+        view draws its colour: its ``rgb`` is then bit for bit the colour-only render's,
+        and depth and labels are the nearest surface's as with the depth pre-pass, except
+        where two surfaces lie within one depth-buffer step (the first drawn wins here,
+        the last drawn there). The other parameters are those of :meth:`render`.
+        Returns one dict per camera, in order.
         """
         if outputs is None:
             outputs = [SUPPORTED_OUTPUTS] * len(cameras)
@@ -524,7 +530,7 @@ class Rasterizer:
         ctx = self._context()
         with ctx.lock:
             ctx.make_current()
-            return self._render(ctx, scene, views, rig, copy)
+            return self._render(ctx, scene, views, rig, copy, one_pass)
 
     def gl_object_counts(self) -> dict[str, int]:
         """Live GL objects this renderer owns, by kind: ``buffers``, ``vertex_arrays``,
@@ -577,6 +583,7 @@ class Rasterizer:
         views: list[tuple[np.ndarray, int, int, np.ndarray, tuple[str, ...], _Window | None]],
         rig: LightRig | None,
         copy: bool,
+        one_pass_all: bool = False,
     ) -> list[dict[str, np.ndarray]]:
         gl = ctx.gl
         uploads, freed = self._meshes.sync(gl, scene.parts)
@@ -613,7 +620,7 @@ class Rasterizer:
 
             seen = view.seen(drawn)
             shaded = rig is not None and "rgb" in view.asked
-            one_pass = shaded and view.asked == ("rgb",)
+            one_pass = shaded and (view.asked == ("rgb",) or one_pass_all)
             variants = 0
             if one_pass:
                 # Colour alone: one lit pass, nearest parts first, so the depth test rejects
@@ -635,9 +642,10 @@ class Rasterizer:
                     # bit-identical.
                     gl.glDepthFunc(gl.GL_EQUAL)
                     gl.glDepthMask(gl.GL_FALSE)
-                self._draw_buffers(gl, ("rgb",))
+                    self._draw_buffers(gl, ("rgb",))
                 view_shadow = None if shadow is None else shadow.seen_from(view.cam_pos)
                 variants = self._lit_pass(gl, seen, view, rig, view_shadow)
+                self._draw_buffers(gl, ("rgb",))  # the sky writes colour only
                 gl.glDepthFunc(gl.GL_LEQUAL)
                 gl.glDepthMask(gl.GL_FALSE)
                 self._sky_pass(gl, rig, view.K, view.R_world_cam)
@@ -717,7 +725,11 @@ class Rasterizer:
             view.bind(program)
             self._set_lights(gl, program, rig, shadow, view.cam_pos)
             current = ""
+            label = -1
             for part, entry in members:
+                if int(part.label) != label:
+                    label = int(part.label)
+                    program.u1("u_label", label)
                 if part.material != current:
                     current = part.material
                     material = MATERIALS[current]

@@ -226,7 +226,12 @@ uniform vec3 u_fog_rgb;           // in-scattered radiance at infinite distance
 uniform vec3 u_fog_sun_rgb;       // extra in-scatter toward the sun
 uniform float u_fog_sun_exponent;
 
+// The part's label (for the one-pass render of colour, depth and labels)
+uniform uint u_label;
+
 layout(location = 0) out vec4 o_rgb;
+layout(location = 1) out float o_depth;
+layout(location = 2) out uint o_label;
 
 #if SHADOWS
 float shadow_visibility(vec3 rel, float n_dot_l) {
@@ -330,12 +335,15 @@ void main() {
     rgb = rgb * transmit + fog * (1.0 - transmit);
 #endif
     o_rgb = vec4(rgb, 1.0);
+    o_depth = v_z_cam;
+    o_label = u_label;
 }
 """
 
 
 def lit_fragment(features: LitFeatures) -> str:
-    """GLSL source of the lit fragment shader variant ``features`` (writes location 0)."""
+    """GLSL source of the lit fragment shader variant ``features`` (writes the radiance at
+    location 0, and the depth and label at 1 and 2 for the renders that route them)."""
     return _HEADER + features.defines() + _NOISE + _LIT_BODY
 
 

@@ -425,8 +425,11 @@ class StereoCapturer:
         metered = [radiance_needed(imaging, self.shape, window, r, raining) for r in rois]
         # The velocity method renders that, grown by VELOCITY_WINDOW_MARGIN_PX, when no
         # truth layer wants the whole image; a blur that reads past it is redone whole.
+        # Its colour, depth and labels are then drawn in one lit pass (the colour is the
+        # still render's, bit for bit).
         drawn: list[tuple[slice, slice] | None] = [None, None]
-        if velocity and not want_depth and "labels" not in truth:
+        lean = velocity and not want_depth and "labels" not in truth
+        if lean:
             drawn = [_grown(m, VELOCITY_WINDOW_MARGIN_PX, self.shape) for m in metered]
 
         def render_centre(windows: list[tuple[slice, slice] | None]) -> list[dict[str, np.ndarray]]:
@@ -438,6 +441,7 @@ class StereoCapturer:
                 lights=lights,
                 copy=False,
                 windows=[w if o else _ONE_PIXEL for w, o in zip(windows, outputs, strict=True)],
+                one_pass=lean,
             )
 
         centre: list[dict[str, np.ndarray]] = []

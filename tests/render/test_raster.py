@@ -743,3 +743,35 @@ def test_missing_osmesa_names_the_debian_package(monkeypatch):
     assert "libosmesa6" in message
     assert "apt-get install libosmesa6" in message
     assert "cannot open shared object file" in message
+
+
+def test_one_pass_draws_the_colour_only_render_and_the_nearest_depth_and_labels(raster):
+    """Scenario A's IPM pair in one lit pass: rgb bit for bit the colour-only render's;
+    depth and labels those of the depth pre-pass but where two surfaces lie within one
+    depth-buffer step (a few pixels of the image at most); windows as in the whole."""
+    from render.meshes import build_scene
+    from sensors.stereo import StereoCamera
+
+    s = load_scenario("scenario_a")
+    world = s.world_at(30.0)
+    ipm = dataclasses.replace(s.camera(s.perception.camera), width_px=320, height_px=180)
+    rig = StereoCamera.from_spec(ipm, world)
+    cameras = [rig.left, rig.right]
+    scene = build_scene(world, cameras)
+    everything = ("rgb", "depth", "labels")
+    one = raster.render_views(world, cameras, [everything] * 2, scene=scene, one_pass=True)
+    colour = raster.render_views(world, cameras, [("rgb",)] * 2, scene=scene)
+    two = raster.render_views(world, cameras, [everything] * 2, scene=scene)
+    for a, c, b in zip(one, colour, two, strict=True):
+        np.testing.assert_array_equal(a["rgb"], c["rgb"])
+        same_depth = (a["depth"] == b["depth"]) | (np.isnan(a["depth"]) & np.isnan(b["depth"]))
+        assert same_depth.mean() > 0.999
+        assert (a["labels"] == b["labels"]).mean() > 0.999
+        close = np.abs(a["depth"] - b["depth"]) <= 1e-3 * np.nan_to_num(b["depth"], nan=1.0)
+        assert np.all(same_depth | close)
+    window = (slice(37, 141), slice(61, 299))
+    part = raster.render_views(
+        world, cameras, [everything] * 2, scene=scene, windows=[window, None], one_pass=True
+    )
+    for name in everything:
+        np.testing.assert_array_equal(part[0][name][window], one[0][name][window])

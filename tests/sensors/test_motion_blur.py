@@ -597,7 +597,9 @@ def test_a_window_forms_the_whole_blurred_captures_pixels(
     for name in ("left", "right"):
         np.testing.assert_array_equal(getattr(part, name)[window], getattr(whole, name)[window])
     np.testing.assert_array_equal(part.depth_left_m, whole.depth_left_m)
-    # Without truth layers the window's render is limited too; these blurs stay inside it.
+    # Without truth layers the window's render is limited too (and drawn in one pass);
+    # these blurs stay inside it.
+    whole = StereoCapturer(spec, raster=raster).capture(world, frame_rng(0, 4))
     lean = StereoCapturer(spec, raster=raster)
     part = lean.capture(world, frame_rng(0, 4), window=window)
     assert lean.velocity_rerenders == 0
