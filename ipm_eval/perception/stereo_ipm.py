@@ -126,6 +126,29 @@ def _believed_poses(
     return T_world_cart, np.linalg.inv(T_world_cart) @ stereo.left.T_world_cam
 
 
+def _inner(
+    disparity: tuple[np.ndarray, tuple[slice, slice]], window: tuple[slice, slice]
+) -> np.ndarray:
+    """The part of a disparity computed over a window (``disparity``: the raw array and
+    its (rows, columns) slices) that covers ``window``."""
+    raw, (rows, cols) = disparity
+    inner_rows, inner_cols = window
+    if raw.shape != (rows.stop - rows.start, cols.stop - cols.start) or not (
+        rows.start <= inner_rows.start
+        and inner_rows.stop <= rows.stop
+        and cols.start <= inner_cols.start
+        and inner_cols.stop <= cols.stop
+    ):
+        raise ValueError(
+            f"disparity of window {(rows, cols)!r}, shape {raw.shape}, does not hold the "
+            f"IPM's window {window!r}"
+        )
+    return raw[
+        inner_rows.start - rows.start : inner_rows.stop - rows.start,
+        inner_cols.start - cols.start : inner_cols.stop - cols.start,
+    ]
+
+
 def _check_pose(T: np.ndarray, name: str) -> np.ndarray:
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -306,8 +329,13 @@ class StereoIPM:
         timestamp_s: float,
         pose_error: np.ndarray | None = None,
         stream: StreamState | None = None,
+        disparity: tuple[np.ndarray, tuple[slice, slice]] | None = None,
     ) -> StereoIPMResult:
-        """As :meth:`process`, with the disparity and the reason for the status."""
+        """As :meth:`process`, with the disparity and the reason for the status.
+
+        ``disparity``: SGBM's raw int16 disparity of this pair already computed over a
+        window ((rows, columns) slices) that holds :meth:`window`'s, e.g. by a cart tracker
+        that matched a wider region; then it is read instead of matching again."""
         shape = (stereo.height, stereo.width)
         left_u8, right_u8 = check_u8(left_u8, "left_u8"), check_u8(right_u8, "right_u8")
         if left_u8.shape[:2] != shape or right_u8.shape[:2] != shape:
@@ -341,7 +369,10 @@ class StereoIPM:
         if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
             return StereoIPMResult(empty, "saturated", 0.0, 0)
 
-        raw = self.config.matcher().compute(left, right)
+        if disparity is None:
+            raw = self.config.matcher().compute(left, right)
+        else:
+            raw = _inner(disparity, window)
         keep = textured_within(left, opening, self.min_texture_grey)
         min_raw = self.config.min_disparity * 16
         if min_raw > 0:
@@ -436,6 +467,7 @@ def _opening_by_rays(stereo: StereoCamera, T_cart_left: np.ndarray, cart: CartSp
 #: Why a frame got its status.
 Reason = Literal[
     "ok",
+    "cart_lost",
     "out_of_view",
     "narrower_than_search_range",
     "dark",

@@ -1,0 +1,87 @@
+"""The reference IPM that tracks the cart itself (ipm_eval/perception/tracking_ipm.py),
+on a rendered day frame of the default unload on its own IPM mount: from a hint 1 m and
+10° off it acquires the rim, the pose it believes is within the issue's 2 cm and 0.5°,
+and its heights stay within 1 cm MAE of the truth-fed IPM on the same frame; a hint the
+rim cannot be found from is ``cart_lost``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ipm_eval.perception.stereo_ipm import StereoIPM
+from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
+
+
+def _offset(x: float, y: float, yaw_deg: float) -> np.ndarray:
+    a = math.radians(yaw_deg)
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]
+    T[:2, 3] = (x, y)
+    return T
+
+
+def _pose_error(T_believed: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
+    """(translation m, yaw deg) of the believed cart pose in the true cart's frame."""
+    D = np.linalg.inv(T_true) @ T_believed
+    return float(np.linalg.norm(D[:3, 3])), abs(math.degrees(math.atan2(D[1, 0], D[0, 0])))
+
+
+@pytest.fixture(scope="module")
+def frame():
+    """(world, rig, left, right) of the default unload at 120 s, a pile under the stream."""
+    import scenes
+    from tests.ipm_eval.test_stereo_ipm import _formed
+
+    scenario = scenes.load_scenario("default")
+    return _formed(scenario.world_at(120.0), scenario.camera("ipm"))
+
+
+def test_acquires_from_a_far_hint_and_measures_as_the_truth_fed_ipm(frame) -> None:
+    world, rig, left, right = frame
+    truth_fed = StereoIPM().process(left, right, rig, world.T_world_cart, world.cart, 0.0)
+    assert truth_fed.status == "active"
+    for hint_offset in (_offset(1.0, 0.0, 10.0), _offset(0.0, -1.0, -10.0)):
+        ipm = TrackingStereoIPM()
+        hint = world.T_world_cart @ hint_offset
+        for k in range(2):  # acquire, then track
+            tracked = ipm.analyse(left, right, rig, hint, world.cart, 0.2 * k)
+            assert tracked.track is not None
+            assert tracked.track.state == "track", tracked.track
+            assert tracked.T_world_cart is not None
+            moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
+            assert moved < 0.02
+            assert yaw < 0.5
+            out = tracked.result.output
+            assert out.status == "active"
+            both = out.mask & truth_fed.mask
+            assert both.sum() >= 0.9 * truth_fed.mask.sum()
+            mae = np.abs(out.heights_m[both] - truth_fed.heights_m[both]).mean()
+            assert mae <= 0.01
+
+
+def test_a_hint_the_rim_cannot_be_found_from_is_cart_lost(frame) -> None:
+    world, rig, left, right = frame
+    ipm = TrackingStereoIPM()
+    hint = world.T_world_cart @ _offset(2.5, 2.0, 35.0)
+    tracked = ipm.analyse(left, right, rig, hint, world.cart, 0.0)
+    assert tracked.result.reason in ("cart_lost", "out_of_view")
+    assert tracked.result.output.status == "not_ready"
+    assert tracked.T_world_cart is None
+    assert np.all(np.isnan(tracked.result.output.heights_m))
+
+
+def test_reset_and_time_are_checked(frame) -> None:
+    world, rig, left, right = frame
+    ipm = TrackingStereoIPM()
+    ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 1.0)
+    assert ipm.state == "track"
+    with pytest.raises(ValueError, match="timestamp_s must increase"):
+        ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 1.0)
+    ipm.reset()
+    assert ipm.state == "acquire"
+    ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        ipm.analyse(left, right, rig, np.full((4, 4), np.nan), world.cart, 2.0)
