@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -70,6 +71,11 @@ HALF_FULL_SCENARIO = (
     "extends: default\nduration_s: 10.0\nunload: {start_s: 100.0}\n"
     "initial_fill: {kind: level, level_m: 0.9}\n"
 )
+#: The hint the tracking IPM starts from: the true cart pose moved by (x m, y m, yaw °) in
+#: its own frame (the issue's 1 m and 10°).
+TRACKING_HINT_OFFSET = (1.0, 0.0, 10.0)
+#: The tracker's cost target: the tracking IPM at most this times the truth-fed one.
+TARGET_TRACKING_OVERHEAD = 1.10
 PLOT_NAME = "ipm_pareto.png"
 DEFAULT_PLOT_DIR = Path("out/benchmark")
 
@@ -227,6 +233,67 @@ def _measure(frames: list[Frame], config: Any, repeats: int) -> dict[str, Any]:
     }
 
 
+def tracking(frames: list[Frame], repeats: int) -> list[dict[str, Any]]:
+    """The IPM that finds the cart itself (:class:`TrackingStereoIPM`) against the one
+    handed the true pose, per frame at one resolution: ms of each (best of ``repeats``,
+    tracking after it acquired from a hint :data:`TRACKING_HINT_OFFSET` off), the pose it
+    believes against the truth, and its heights against the truth-fed IPM's."""
+    from ipm_eval.perception.stereo_ipm import StereoIPM
+    from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
+
+    dx, dy, yaw_deg = TRACKING_HINT_OFFSET
+    a = math.radians(yaw_deg)
+    offset = np.eye(4)
+    offset[:2, :2] = [[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]
+    offset[:2, 3] = (dx, dy)
+    rows = []
+    for f in frames:
+        cart, truth_pose = f.world.cart, f.world.T_world_cart
+        hint = truth_pose @ offset
+        truth_fed = StereoIPM()
+        tracker = TrackingStereoIPM()
+        clock = iter(range(1, 10**6))
+
+        def fed(f: Frame = f, ipm: StereoIPM = truth_fed) -> Any:
+            return ipm.process(f.left, f.right, f.rig, f.world.T_world_cart, f.world.cart, 0.0)
+
+        def tracked(
+            f: Frame = f,
+            ipm: TrackingStereoIPM = tracker,
+            hint: np.ndarray = hint,
+            clock: Any = clock,
+        ) -> Any:
+            return ipm.analyse(f.left, f.right, f.rig, hint, f.world.cart, 0.2 * next(clock))
+
+        first = tracker.analyse(f.left, f.right, f.rig, hint, cart, 0.0)
+        ms_fed, ms_tracked = best_ms([fed, tracked], repeats)
+        last = tracked()
+        row: dict[str, Any] = {
+            "frame": f.name,
+            "ms_truth_fed": ms_fed,
+            "ms_tracking": ms_tracked,
+            "acquired": first.T_world_cart is not None,
+            "state": last.track.state if last.track is not None else "out_of_view",
+            "reason": last.result.reason,
+        }
+        if last.T_world_cart is not None:
+            D = np.linalg.inv(truth_pose) @ last.T_world_cart
+            reference = fed()
+            out = last.result.output
+            both = out.mask & reference.mask
+            row |= {
+                "pose_error_m": float(np.linalg.norm(D[:3, 3])),
+                "yaw_error_deg": abs(math.degrees(math.atan2(D[1, 0], D[0, 0]))),
+                "mae_vs_truth_fed_m": float(
+                    np.abs(out.heights_m[both] - reference.heights_m[both]).mean()
+                )
+                if both.any()
+                else None,
+            }
+        rows.append(row)
+    return rows
+
+
 def pareto_front(rows: list[dict[str, Any]], min_coverage: float) -> list[dict[str, Any]]:
     """The rows not dominated in (ms, mae_m) among those with coverage >= ``min_coverage``
     and a finite MAE; sorted by ms. A row is dominated when another is no worse in both
@@ -297,6 +364,9 @@ def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
                     f"{row['ms_raw_sgbm_window']:.1f}, whole {row['ms_raw_sgbm']:.1f}), "
                     f"MAE {mae}, coverage {row['coverage']:.2f}"
                 )
+    track_rows = tracking(
+        frames if sizes[-1] == default_size else _frames(worlds, default_size), repeats
+    )
     front = pareto_front(rows, MIN_COVERAGE)
     front_keys = {_key(r) for r in front}
     for r in rows:
@@ -319,6 +389,12 @@ def run(quick: bool, reporter: Reporter) -> dict[str, Any]:
         "opencv": cv2.__version__,
         "opencv_threads": cv2.getNumThreads(),
         "settings": rows,
+        "tracking": track_rows,
+        "tracking_resolution": f"{default_size[0]}x{default_size[1]}",
+        "tracking_overhead": statistics.median(
+            r["ms_tracking"] / r["ms_truth_fed"] for r in track_rows
+        ),
+        "target_tracking_overhead": TARGET_TRACKING_OVERHEAD,
     }
 
 
@@ -452,6 +528,53 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"mean over the frames. Pareto over (ms, MAE) among coverage >= {MIN_COVERAGE:g}."
         f" Plot: `{plot_path.name}`."
     )
-    reporter.write_results(args, "ipm", note, table, f"Pareto front:\n\n{front}", summary)
+    tracking_table = reporter.table(
+        (
+            f"frame at {figures['tracking_resolution']}",
+            "truth-fed ms",
+            "tracking ms",
+            "state",
+            "pose error cm",
+            "yaw error °",
+            "heights vs truth-fed cm",
+        ),
+        [
+            [
+                r["frame"],
+                f"{r['ms_truth_fed']:.0f}",
+                f"{r['ms_tracking']:.0f}",
+                r["state"] if r["state"] == "track" else f"{r['state']} ({r['reason']})",
+                "-" if "pose_error_m" not in r else f"{100 * r['pose_error_m']:.2f}",
+                "-" if "yaw_error_deg" not in r else f"{r['yaw_error_deg']:.3f}",
+                "-"
+                if r.get("mae_vs_truth_fed_m") is None
+                else f"{100 * r['mae_vs_truth_fed_m']:.2f}",
+            ]
+            for r in figures["tracking"]
+        ],
+    )
+    overhead = figures["tracking_overhead"]
+    tracking_note = (
+        "The IPM that finds the cart itself (`TrackingStereoIPM`: SGBM over the rim region, "
+        "the rim tracker, heights from the pose it believes) against the IPM handed the true "
+        f"pose, on the same frames: acquired from a hint {TRACKING_HINT_OFFSET[0]:g} m and "
+        f"{TRACKING_HINT_OFFSET[2]:g}° off, then timed while tracking (best of "
+        f"{figures['repeats']} runs). Median cost ratio {overhead:.2f} (target <= "
+        f"{TARGET_TRACKING_OVERHEAD:g}: "
+        f"{'met' if overhead <= TARGET_TRACKING_OVERHEAD else 'NOT met'})."
+    )
+    reporter.line()
+    reporter.line(tracking_note)
+    reporter.line(tracking_table)
+    reporter.write_results(
+        args,
+        "ipm",
+        note,
+        table,
+        f"Pareto front:\n\n{front}",
+        summary,
+        tracking_note,
+        tracking_table,
+    )
     reporter.figures(figures)
     return 0
