@@ -12,15 +12,23 @@ independent processes making every other frame, timed in the same turns. All fol
 the same bytes; the benchmark says whether they do. ``--quick``: 2 frames at 160×90 of the
 first 20 s, a 16-beam LiDAR, one run.
 
+Frames/s per worker are also given in units of the machine yardstick
+(:mod:`benchmark.yardstick`: raw ``StereoSGBM`` SGBM_3WAY on a 1280×720 pair, timed in the
+same run, before and after the timed frames, best of both): a frame's seconds per worker
+over the yardstick's, so the figure compares across machines and loads; the target is at
+most :data:`UNITS_TARGET` units per frame.
+
 It also records where a frame's time goes and how often the render side reuses work:
 
 * the mesh cache's hit rate (``render.meshes.mesh_cache_stats``) over the timed frames, as
   the workers saw it;
-* the per-frame cost split into scene build (``render.meshes.build_scene``, both the LiDAR's
-  and the one the stereo capture makes), stereo capture (without its scene build), LiDAR
-  scan, writing (PNG, ``.npz``, PCD, ``.npy``, text files) and the rest, measured under
-  cProfile on :data:`PROFILED_FRAMES` more frames of the 1-worker pool (the profiler's own
-  cost is in the figures; the frames/s figures above are measured without it);
+* the per-frame cost split into scene build (``render.meshes.build_scene``: the LiDAR's and
+  the stereo capture's scenes, made from one build of the frame's parts by
+  ``render.meshes.shared_parts``), stereo capture (without its scene build), LiDAR scan,
+  writing (PNG, ``.npz``, PCD, ``.npy``, text files) and the rest, measured under cProfile
+  on :data:`PROFILED_FRAMES` more frames of the 1-worker pool (the profiler's own cost is
+  in the figures; the frames/s figures above are measured without it), and the share of
+  the frame spent outside capture and scan (target at most :data:`OUTSIDE_SHARE_TARGET`);
 * the raycast of one LiDAR revolution on a new ``build_scene`` per frame, as the dataset
   casts it, with a new raycaster per frame (every triangle built again) and with one
   raycaster that reuses the geometry that did not change (``render.raycast``):
@@ -58,6 +66,11 @@ REPEATS = 3
 THREADS_PER_WORKER = 1
 #: Target of fps_2_workers / (2 · fps_1_worker).
 SCALING_TARGET = 0.8
+#: Target of a frame's seconds per worker over the yardstick's SGBM_3WAY seconds (the
+#: dataset-throughput issue: 2.5 times faster than the 7.0 units measured before it).
+UNITS_TARGET = 2.8
+#: Target of the share of a frame's time outside capture and scan (same issue).
+OUTSIDE_SHARE_TARGET = 0.2
 #: Frames made under cProfile for the per-frame cost split (quick: 1).
 PROFILED_FRAMES = 3
 #: Stages of the cost split, and the functions a frame's writer calls that each one is.
@@ -290,6 +303,7 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     so a burst of other load on the machine hits all three); each figure is the best."""
     import ray
 
+    from benchmark import yardstick
     from grainsim.dataset_job import worker_init
     from grainsim.parallel import Executor
 
@@ -313,6 +327,8 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     digests: set[str] = set()
     hits = misses = 0
     profiled: list[dict[str, float]] = []
+    yardstick_repeats = yardstick.QUICK_REPEATS if quick else yardstick.REPEATS
+    sgbm_ms = yardstick.measure(yardstick_repeats)["sgbm_3way_ms"]
     with tempfile.TemporaryDirectory(prefix="grainsim-bench-dataset-") as name:
         tmp = Path(name)
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -351,10 +367,13 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
                 profiled = _profiled(one, tmp / "profiled", quick)
         finally:
             ray.shutdown()
+    sgbm_ms = min(sgbm_ms, yardstick.measure(yardstick_repeats)["sgbm_3way_ms"])
     for key, figure in names.items():
         figures[figure] = best[key]
         figures[f"cpu_share_{key}"] = share[key]
     figures.update(ratios(figures))
+    figures["yardstick_sgbm_3way_ms"] = sgbm_ms
+    figures.update(yardstick_units(figures, sgbm_ms))
     figures["identical_bytes"] = len(digests) == 1
     figures["mesh_cache_hits"] = hits
     figures["mesh_cache_misses"] = misses
@@ -362,6 +381,9 @@ def run(quick: bool, progress: Any = None) -> dict[str, Any]:
     figures["profiled_frames"] = len(profiled)
     for stage in STAGES:
         figures[f"profiled_{stage}_ms"] = 1e3 * sum(p[stage] for p in profiled) / len(profiled)
+    figures["outside_capture_scan_share"] = outside_share(
+        {stage: figures[f"profiled_{stage}_ms"] for stage in STAGES}
+    )
     if progress:
         progress("timing LiDAR revolutions on a new scene per frame")
     figures.update(scan_reuse(quick))
@@ -392,12 +414,41 @@ def ratios(fps: dict[str, float]) -> dict[str, float]:
     }
 
 
+def yardstick_units(fps: dict[str, float], sgbm_ms: float) -> dict[str, float]:
+    """A frame's seconds per worker in units of the yardstick's SGBM_3WAY time ``sgbm_ms``:
+    ``units_per_frame_1_worker`` = 1 / (fps_1_worker · sgbm_s) and
+    ``units_per_frame_2_workers`` = 2 / (fps_2_workers · sgbm_s)."""
+    if not (math.isfinite(sgbm_ms) and sgbm_ms > 0.0):
+        raise ValueError(
+            f"the yardstick's SGBM time must be a positive number of ms, got {sgbm_ms!r}"
+        )
+    sgbm_s = 1e-3 * sgbm_ms
+    return {
+        "units_per_frame_1_worker": 1.0 / (fps["fps_1_worker"] * sgbm_s),
+        "units_per_frame_2_workers": 2.0 / (fps["fps_2_workers"] * sgbm_s),
+    }
+
+
+def outside_share(stage_ms: dict[str, float]) -> float:
+    """Share of a frame's time (the sum over :data:`STAGES`) spent outside capture and scan:
+    scene build, writing and the rest."""
+    total = sum(stage_ms[stage] for stage in STAGES)
+    if not total > 0.0:
+        raise ValueError(f"the stages of a frame must take some time, got {stage_ms!r}")
+    return (total - stage_ms["capture"] - stage_ms["scan"]) / total
+
+
 def main(args: argparse.Namespace, reporter: Reporter) -> int:
     figures = run(bool(args.quick), reporter.progress)
     rows = [
         ["1 local worker", f"{figures['fps_1_worker']:.3f}", ""],
         ["2 local workers", f"{figures['fps_2_workers']:.3f}", ""],
         ["2 Ray workers (local Ray)", f"{figures['fps_2_ray']:.3f}", ""],
+        [
+            "yardstick units per frame and worker, 1 / 2 local workers (frame s / SGBM_3WAY s)",
+            " / ".join(f"{figures[f'units_per_frame_{k}']:.2f}" for k in ("1_worker", "2_workers")),
+            f"≤ {UNITS_TARGET}",
+        ],
         [
             "scaling efficiency fps_2 / (2 · fps_1)",
             f"{figures['scaling_efficiency']:.3f}",
@@ -427,6 +478,11 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             "",
         ],
         [
+            "share of the frame outside capture and scan (scene build, write, other)",
+            f"{figures['outside_capture_scan_share']:.2f}",
+            f"≤ {OUTSIDE_SHARE_TARGET}",
+        ],
+        [
             "ms to raycast a LiDAR revolution, new scene per frame: rebuilt / reused",
             f"{figures['scan_rebuilt_ms']:.1f} / {figures['scan_reused_ms']:.1f}",
             "",
@@ -448,13 +504,17 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"the auger's parts by the timed frames in all three configurations, after the "
         f"warm-up. Cost split: {figures['profiled_frames']} more frame(s) of the 1-worker "
         f"pool under cProfile (its overhead included); scene build counts both scenes of a "
-        f"frame (the LiDAR's and the stereo capture's), capture is without its scene, write "
+        f"frame (the LiDAR's and the stereo capture's, made from one build of its parts), "
+        f"capture is without its scene, write "
         f"is the PNG, .npz, PCD, .npy and text writers, other the rest (the world, the IPM "
         f"message). LiDAR revolution: the default scenario's LiDAR on a new build_scene per "
         f"frame, frames {SCAN_SPACING_S:g} s apart from {SCAN_START_S:g} s, "
         f"{THREADS_PER_WORKER} thread, mean over the frames after the first of each frame's "
         f"best of {SCAN_REPEATS} runs; rebuilt = a new raycaster per frame, reused = one raycaster "
-        f"for all frames. 1-minute load average at the end: "
+        f"for all frames. Yardstick units: a frame's seconds per worker over the SGBM_3WAY "
+        f"time of the machine yardstick, {figures['yardstick_sgbm_3way_ms']:.1f} ms in this "
+        f"run (best of its timings before and after the frames). 1-minute load average at "
+        f"the end: "
         f"{os.getloadavg()[0]:.2f} (other work on the machine lowers the 2-worker figures)."
     )
     reporter.write_results(args, "dataset", note, table)

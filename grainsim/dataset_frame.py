@@ -44,6 +44,8 @@ from scenes.constants import BUSHEL_M3
 
 if TYPE_CHECKING:
     from render import DepthRenderer, Rasterizer, Raycaster
+    from scenes.world import LidarMountSpec
+    from sensors.lidar import Lidar
 
 #: Fixed zip member time of ``.npz`` files (the zip format's earliest), for stable bytes.
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
@@ -145,22 +147,32 @@ class _WorkerState:
     raycaster: Raycaster | None = None
     timelines: dict[Any, Timeline] = dataclasses.field(default_factory=dict)
     floors: dict[Any, np.ndarray] = dataclasses.field(default_factory=dict)
+    lidars: dict[LidarMountSpec, Lidar] = dataclasses.field(default_factory=dict)
 
 
 _STATE = _WorkerState()
 #: Timelines a worker keeps (one per distinct vehicle / initial-fill draw).
 _TIMELINE_CACHE = 4
+#: LiDARs a worker keeps, by their scenario entry (chosen: a scenario has one or two; a
+#: LiDAR keeps its beam directions and depth views, ~9 ms to make at 64 × 1024 beams).
+_LIDAR_CACHE = 4
 
 
 def worker_init(threads: int) -> None:
     """Pin a worker to ``threads`` threads (0: leave the libraries' defaults); run before
     the process's OpenGL context exists. Mesa's llvmpipe counts ``LP_NUM_THREADS`` helper
     threads besides the caller, 0 meaning it rasterizes on the calling thread, so one
-    thread is ``LP_NUM_THREADS=0``."""
+    thread is ``LP_NUM_THREADS=0``. Numba reads ``NUMBA_NUM_THREADS`` when it is imported,
+    usually before a worker's initializer runs, so its parallel loops are also limited at
+    run time (their rows are independent: the bytes do not depend on it)."""
     if threads > 0:
         os.environ["LP_NUM_THREADS"] = str(threads if threads > 1 else 0)
         for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS"):
             os.environ[var] = str(threads)
+        import numba
+
+        most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+        numba.set_num_threads(min(threads, most))
 
 
 def frame_time_s(scenario: Scenario, frames: int, index: int, fraction: float) -> float:
@@ -191,6 +203,24 @@ def _world(frame_scenario: Scenario, t_s: float, drawn: FrameDraw) -> WorldState
     return dataclasses.replace(world, lighting=s.lighting, dust=s.dust, seed=drawn.world_seed)
 
 
+def _base_dir(s: Scenario) -> Path | None:
+    """The folder the scenario's relative mesh paths resolve against (None: the current
+    directory)."""
+    return Path(s.source).parent if s.source else None
+
+
+def _lidar(mount: LidarMountSpec) -> Lidar:
+    """The LiDAR of a scenario's ``lidars:`` entry, kept by the worker (it holds no state
+    a scan changes, only its beams and depth views)."""
+    from sensors.lidar import Lidar
+
+    lidar = _STATE.lidars.pop(mount, None) or Lidar.from_mount_spec(mount)
+    _STATE.lidars[mount] = lidar
+    while len(_STATE.lidars) > _LIDAR_CACHE:
+        _STATE.lidars.pop(next(iter(_STATE.lidars)))
+    return lidar
+
+
 def _pose_list(T: np.ndarray) -> list[float]:
     return [float(v) for v in np.asarray(T, dtype=np.float64).ravel()]
 
@@ -201,6 +231,7 @@ def render_frame(job: DatasetJob, index: int) -> dict[str, Any]:
     final = frame_dir(job.out, index)
     if (final / FRAME_RECORD).is_file():
         return json.loads((final / FRAME_RECORD).read_text(encoding="utf-8"))
+    from render.meshes import shared_parts
     from sensors.capture import frame_rng
 
     r_draw = frame_rng(job.scenario.seed, index).spawn(3)[0]
@@ -211,7 +242,10 @@ def render_frame(job: DatasetJob, index: int) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{index:06d}-", dir=final.parent))
     tmp.chmod(0o755)  # mkdtemp makes it private; the frame folder is not
     try:
-        row = _write_frame(job, index, s, world, drawn, tmp)
+        # One build of the frame's parts for every sensor: the LiDAR's scene and the
+        # stereo capture's are made from it.
+        with shared_parts(world, base_dir=_base_dir(s)):
+            row = _write_frame(job, index, s, world, drawn, tmp)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -232,11 +266,10 @@ def _write_frame(
     from ipm_eval.perception.ipm_output import IPMOutput
     from render import Rasterizer, Raycaster, build_scene
     from sensors.capture import StereoCapturer, frame_rng
-    from sensors.lidar import Lidar
 
     _, r_stereo, r_lidar = frame_rng(job.scenario.seed, index).spawn(3)
     t_s = world.t_s
-    base_dir = Path(s.source).parent if s.source else None
+    base_dir = _base_dir(s)
     files: dict[str, str] = {}
 
     def rel(name: str) -> str:
@@ -281,7 +314,7 @@ def _write_frame(
         from grainsim.pcd import write_pcd
 
         for k, mount in enumerate(s.lidars):
-            lidar = Lidar.from_mount_spec(mount)
+            lidar = _lidar(mount)
             T_world_lidar = lidar.pose(world)
             lidar_poses[mount.name] = T_world_lidar
             scene = build_scene(world, lidar.virtual_cameras(world), base_dir=base_dir)

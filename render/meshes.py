@@ -66,6 +66,11 @@ has the bytes a build from nothing has. The cache holds :data:`MESH_CACHE_SIZE` 
 drops the least recently used. Its arrays are read-only; a scene's parts get arrays of their
 own (placed by pose, faces converted), which :func:`update_scene` and callers may write into.
 
+One frame, several sensors: inside a :func:`shared_parts` block the builds of one world
+(a LiDAR's views, then a stereo pair) work out each part and each culling box once and
+cull each scene to its own cameras, so the frame costs one build of the parts any sensor
+sees; every scene is the one a build of its own gives, byte for byte, with its own arrays.
+
 Culling (with ``cameras``): a part is built only if its axis-aligned world bounding box,
 enlarged by :data:`VIEW_MARGIN_M` (tiles: by one tile, for the window's shift, and on
 terrain spanning the heights it can take there, :func:`terrain_range_m`), is not
@@ -86,10 +91,13 @@ meshes of each vehicle are built in :mod:`render.vehicles` and the particles in
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -177,9 +185,14 @@ class _Frustum:
         self.offsets = -(self.normals @ t)
 
     def sees(self, box: np.ndarray) -> bool:
-        lo, hi = np.asarray(box, dtype=np.float64)
-        side = _box_corners(lo, hi) @ self.normals.T + self.offsets
-        return not bool(np.any(np.all(side < 0.0, axis=0)))
+        return bool(self.sees_boxes(np.asarray(box, dtype=np.float64)[None])[0])
+
+    def sees_boxes(self, boxes: np.ndarray) -> np.ndarray:
+        """(n,) bool :meth:`sees` of each of ``boxes`` (n, 2, 3), one box at a time."""
+        b = np.asarray(boxes, dtype=np.float64)
+        corners = b[:, _CORNER_SELECT, _AXES]  # (n, 8, 3)
+        side = corners @ self.normals.T + self.offsets  # one (8, 3) @ (3, 5) per box
+        return ~np.any(np.all(side < 0.0, axis=1), axis=1)
 
 
 def box_in_view(box_world_m: np.ndarray, camera: CameraLike) -> bool:
@@ -197,6 +210,12 @@ def _box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:
     return np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
+
+
+#: Index arrays picking a box's 8 corners from its (2, 3) (min, max) rows, in the order of
+#: :func:`_box_corners`: corner k takes row ``_CORNER_SELECT[k, i]`` for axis i.
+_CORNER_SELECT = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+_AXES = np.arange(3)
 
 
 # -- the mesh cache -------------------------------------------------------------------------
@@ -305,6 +324,55 @@ def _vehicle_key(frame: str, spec: Hashable, mesh: MeshFileSpec, base_dir: Path 
         return None
     st = path.stat()
     return (frame, spec, str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+# -- one world's parts for several scenes ----------------------------------------------------
+
+
+class _WorldParts:
+    """What :func:`build_scene` works out for one world, each item at most once: culling
+    boxes, the vehicles' parts and their placed arrays, and every part's arrays as its
+    updater gives them. A build outside :func:`shared_parts` has one of its own; one shared
+    by the builds of a block hands each scene copies of the arrays and of the updaters."""
+
+    def __init__(self, world: WorldState, base_dir: Path | None, shared: bool) -> None:
+        self.world = world
+        self.base_dir = base_dir
+        self.shared = shared
+        self._memo: dict[Hashable, Any] = {}
+
+    def get(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        """The item stored under ``key``, made by ``make`` when missing."""
+        if key not in self._memo:
+            self._memo[key] = make()
+        return self._memo[key]
+
+
+_SHARED: ContextVar[_WorldParts | None] = ContextVar("render_meshes_shared_parts", default=None)
+
+
+@contextmanager
+def shared_parts(world: WorldState, *, base_dir: Path | None = None) -> Iterator[None]:
+    """Within the block, the :func:`build_scene` calls of ``world`` (this very object) with
+    this ``base_dir`` work out each part once: a part a later build's cameras see that an
+    earlier build of the block made is copied from it, not made again, so one frame's
+    scenes for several sensors (a LiDAR's views, a stereo pair) cost one build of the parts
+    any of them sees. Each scene is what :func:`build_scene` gives outside the block, byte
+    for byte, with arrays and updaters of its own. ``world`` must not change in the block;
+    builds of other worlds are not shared."""
+    token = _SHARED.set(_WorldParts(world, base_dir, shared=True))
+    try:
+        yield
+    finally:
+        _SHARED.reset(token)
+
+
+def _parts_for(world: WorldState, base_dir: Path | None) -> _WorldParts:
+    """The block's parts of ``world`` (:func:`shared_parts`), or new ones for one build."""
+    shared = _SHARED.get()
+    if shared is not None and shared.world is world and shared.base_dir == base_dir:
+        return shared
+    return _WorldParts(world, base_dir, shared=False)
 
 
 # -- updaters: world -> (vertices, normals) of one part ---------------------------------------
@@ -1038,9 +1106,13 @@ def build_scene(
     wholly outside all their views are not built. ``base_dir`` resolves relative
     user mesh paths (the scenario file's folder; the current directory when None).
     Raises ValueError if a user mesh file is missing or unreadable.
+
+    Inside a :func:`shared_parts` block of ``world`` the parts an earlier build of the
+    block made are copied, not made again (the scene is the same either way).
     """
     views = None if cameras is None else [_Frustum(c) for c in cameras]
     scene = MeshScene(specs=_specs(world), grain_shape=world.grain.shape)
+    store = _parts_for(world, base_dir)
 
     def wanted(box: np.ndarray) -> bool:
         return views is None or any(v.sees(box) for v in views)
@@ -1054,7 +1126,13 @@ def build_scene(
         arrays: Arrays | None = None,
     ) -> None:
         """Append a part; ``arrays``: ``updater(world)`` when the caller has it already."""
-        vertices, normals = updater(world) if arrays is None else arrays
+        if arrays is None:
+            arrays = store.get(("arrays", name), partial(updater, world))
+        vertices, normals = arrays
+        if store.shared:  # the scene's own arrays and updater, not the block's
+            vertices = np.array(vertices, dtype=np.float32)
+            normals = np.array(normals, dtype=np.float32)
+            updater = copy.copy(updater)
         scene.parts.append(MeshPart(name, label, material, vertices, faces, normals))
         scene.updaters[name] = updater
 
@@ -1066,8 +1144,23 @@ def build_scene(
         z_lo, z_hi = (0.0, 0.0) if terrain is None else terrain_range_m(terrain, lo_xy, hi_xy)
         return np.array([[*lo_xy, z_lo], [*hi_xy, z_hi + height]])
 
+    def tiles_wanted(tiles: Sequence[tuple[int, int]], height: float) -> list[bool]:
+        """:func:`wanted` of each tile's box, all tiles at once for each camera."""
+        boxes = store.get(
+            ("tile_boxes", tuple(tiles), height),
+            lambda: np.array([tile_box(a, b, height) for a, b in tiles]).reshape(-1, 2, 3),
+        )
+        if views is None:
+            return [True] * len(tiles)
+        seen = np.zeros(len(tiles), dtype=bool)
+        for view in views:
+            seen |= view.sees_boxes(boxes)
+        return [bool(v) for v in seen]
+
     slots = [(a, b) for a in TILE_SLOTS_X for b in TILE_SLOTS_Y]
-    crop_slots = [(a, b) for a, b in slots if _crop_slot_possible(world, a, b)]
+    crop_slots = store.get(
+        ("crop_slots",), lambda: [(a, b) for a, b in slots if _crop_slot_possible(world, a, b)]
+    )
     ground: Callable[[int, int], Any] = _GroundTile
     crop: Callable[[int, int], Any] = _CropTile
     ground_faces, crop_faces_ = _GROUND_FACES, box_faces(CROP_ROWS_PER_TILE)
@@ -1077,53 +1170,73 @@ def build_scene(
         crop = partial(_TerrainCropTile, cells=cells)
         ground_faces = vehicles.grid_faces(cells + 1, cells + 1)
         crop_faces_ = crop_faces(CROP_ROWS_PER_TILE, cells)
-    for k, (a, b) in enumerate(slots):
-        if wanted(tile_box(a, b, 0.0)):
+    for k, ((a, b), seen) in enumerate(zip(slots, tiles_wanted(slots, 0.0), strict=True)):
+        if seen:
             add(f"ground.{k}", Label.GROUND, "stubble", ground_faces, ground(a, b))
-    for k, (a, b) in enumerate(crop_slots):
-        if wanted(tile_box(a, b, CROP_HEIGHT_M)):
+    crop_seen = tiles_wanted(crop_slots, CROP_HEIGHT_M)
+    for k, ((a, b), seen) in enumerate(zip(crop_slots, crop_seen, strict=True)):
+        if seen:
             add(f"crop.{k}", Label.CROP, "crop", crop_faces_, crop(a, b))
 
     # Draw order: field, cart parts, grain, combine parts, auger, tractor parts, particles.
-    vehicle_parts = _vehicle_parts(world, base_dir)
+    vehicle_parts = store.get(("vehicles",), partial(_vehicle_parts, world, base_dir))
     last_of = {frame: part for frame, part in vehicle_parts}
     for frame, part in vehicle_parts:
-        rigid = _Rigid(frame, part.vertices, part.normals)
-        arrays = rigid(world)
-        if wanted(_box_of(arrays[0], VIEW_MARGIN_M)):
+        rigid, arrays, box = store.get(("placed", part.name), partial(_placed, world, frame, part))
+        if wanted(box):
             add(part.name, part.label, part.material, part.faces, rigid, arrays)
         if part is last_of.get(frame):
             extra = {"cart": _add_grain, "combine": _add_auger}.get(frame)
             if extra is not None:
-                extra(world, wanted, add)
-    _add_particles(world, wanted, add)
+                extra(world, store, wanted, add)
+    _add_particles(world, store, wanted, add)
     return scene
 
 
-def _add_grain(world: WorldState, wanted: Any, add: Any) -> None:
+def _placed(world: WorldState, frame: str, part: LocalPart) -> tuple[_Rigid, Arrays, np.ndarray]:
+    """A vehicle part's updater, its arrays in ``world`` and its culling box."""
+    rigid = _Rigid(frame, part.vertices, part.normals)
+    arrays = rigid(world)
+    return rigid, arrays, _box_of(arrays[0], VIEW_MARGIN_M)
+
+
+def _grain_box(world: WorldState) -> np.ndarray:
     cart = world.cart
     top = max(cart.depth_m, float(np.nanmax(world.grain.z, initial=0.0)))
     corners = _box_corners(
         (-0.5 * cart.length_m, -0.5 * cart.width_m, 0.0),
         (0.5 * cart.length_m, 0.5 * cart.width_m, top),
     )
-    if wanted(_box_of(transform_points(world.T_world_cart, corners), VIEW_MARGIN_M)):
+    return _box_of(transform_points(world.T_world_cart, corners), VIEW_MARGIN_M)
+
+
+def _add_grain(world: WorldState, store: _WorldParts, wanted: Any, add: Any) -> None:
+    if wanted(store.get(("box", "grain"), partial(_grain_box, world))):
         nx, ny = world.grain.shape
         add("grain", Label.GRAIN, "grain", vehicles.grid_faces(nx, ny), _Grain())
 
 
-def _add_auger(world: WorldState, wanted: Any, add: Any) -> None:
-    # The box of the world-frame auger: the corners its faces use (shading only splits
-    # vertices, it never moves them).
+def _auger_box(world: WorldState) -> np.ndarray:
+    """The box of the world-frame auger: the corners its faces use (shading only splits
+    vertices, it never moves them)."""
     meshes = vehicles.auger_meshes(
         world.auger_pivot_world_m, world.boot_world_m, world.combine.auger_tube_radius_m
     )
     corners = np.concatenate([m.vertices[np.unique(m.faces)] for m in meshes])
-    if wanted(_box_of(corners, VIEW_MARGIN_M)):
-        auger = _Auger()
-        arrays = auger(world)
-        assert auger.faces is not None  # set by every call
-        add("auger", Label.AUGER, "auger_paint", auger.faces, auger, arrays)
+    return _box_of(corners, VIEW_MARGIN_M)
+
+
+def _made_auger(world: WorldState) -> tuple[_Auger, Arrays, np.ndarray]:
+    auger = _Auger()
+    arrays = auger(world)
+    assert auger.faces is not None  # set by every call
+    return auger, arrays, auger.faces
+
+
+def _add_auger(world: WorldState, store: _WorldParts, wanted: Any, add: Any) -> None:
+    if wanted(store.get(("box", "auger"), partial(_auger_box, world))):
+        auger, arrays, faces = store.get(("auger",), partial(_made_auger, world))
+        add("auger", Label.AUGER, "auger_paint", faces, auger, arrays)
 
 
 def _stream_box(world: WorldState) -> np.ndarray:
@@ -1195,16 +1308,16 @@ def _dust_box(world: WorldState) -> np.ndarray:
     return _box_of(points, r + VIEW_MARGIN_M)
 
 
-def _add_particles(world: WorldState, wanted: Any, add: Any) -> None:
+def _add_particles(world: WorldState, store: _WorldParts, wanted: Any, add: Any) -> None:
     capacity = particles.STREAM_PARTICLES_AT_MAX_FLOW
-    if wanted(_stream_box(world)):
+    if wanted(store.get(("box", "grain_stream"), partial(_stream_box, world))):
         faces = particles.octahedra_faces(capacity)
         add("grain_stream", Label.GRAIN_STREAM, "grain", faces, _Stream(capacity))
     capacity = particles.dust_capacity(world)
-    if capacity > 0 and wanted(_dust_box(world)):
+    if capacity > 0 and wanted(store.get(("box", "dust"), partial(_dust_box, world))):
         add("dust", Label.DUST, "dust", particles.octahedra_faces(capacity), _Dust(capacity))
     capacity = particles.plume_capacity(world)
-    box = particles.plume_box(world)
+    box = store.get(("box", "plume"), partial(particles.plume_box, world))
     if capacity > 0 and box is not None and wanted(box):
         add("plume", Label.DUST, "dust", particles.octahedra_faces(capacity), _Plume(capacity))
 
