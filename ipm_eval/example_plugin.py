@@ -12,13 +12,19 @@ object with
   rim, NaN where unseen, impact cell, status ``active`` / ``not_ready``, timestamp).
 
 ``frame`` also carries what the real IPM receives over Ethernet: ``t_s``, ``cart``,
-``T_world_cart`` (from GNSS) and ``stream`` (boot position, exit velocity, auger on).
+``stream`` (boot position, exit velocity, auger on) and ``hint_T_world_cart``, the cart
+pose the GNSS pair gives (seed Eq. 5.1-5.4; blind to the cart's swing on its hitch, its
+pitch and roll). ``T_world_cart`` is the cart's true pose: privileged, no real IPM is
+told it. A perception that must find the cart itself, as a real one does, starts from
+the hint (:class:`ipm_eval.perception.sources.TrackedStereoPerception` does; its rim
+tracker needs the 1280 × 720 images of the presets, and loses the cart at 320 × 180).
 ``grainsim loop`` calls the factory once per run, with the scenario as the run uses it;
 the optional ``reset()``, ``name`` and ``stereo_window`` are in
 :mod:`ipm_eval.perception.sources`.
 
-This one runs the reference stereo IPM and fills each unseen cell with the nearest seen
-cell of its row (a user's post-processing), so the controller sees whole rows.
+This one runs the reference stereo IPM handed the true pose (so that it runs at the
+small sizes of the examples) and fills each unseen cell with the nearest seen cell of
+its row (a user's post-processing), so the controller sees whole rows.
 """
 
 from __future__ import annotations

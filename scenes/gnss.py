@@ -376,6 +376,10 @@ class GnssPair:
         fix_c, fix_t = self._fixes()
         return relative_vector(extrapolate_fix(fix_t, t_s), extrapolate_fix(fix_c, t_s))
 
+    def tractor_heading_rad(self) -> float:
+        """The last tractor fix's heading, rad (compass: clockwise from north)."""
+        return float(self._fixes()[1].heading_rad)
+
     def boot_in_tractor(self, t_s: float, boot_in_combine_m: npt.ArrayLike) -> FloatArray:
         """Eq. 5.1-5.4: the auger boot ``(O_C A)_C`` (m, (2,)) in the tractor frame at
         ``t_s``, using the last fixes' headings. Returns (2,) float64 m."""

@@ -10,7 +10,14 @@ from typing import Literal
 from scenes.specs import bounds
 
 #: Perception sources of the closed loop (``plugin:module:factory`` is also accepted).
-PERCEPTION_SOURCES = ("ground_truth", "lidar_benchmark", "stereo", "stereo+fusion")
+PERCEPTION_SOURCES = (
+    "ground_truth",
+    "lidar_benchmark",
+    "stereo",
+    "stereo+fusion",
+    "stereo_tracked",
+    "stereo_tracked+fusion",
+)
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,7 @@ from ipm_eval.fusion.estimator import FusionEstimate
 from ipm_eval.fusion.fusing import EstimatingPerception
 from ipm_eval.loop.result import SERIES_COLUMNS, LoopResult, TickRecord, run_metrics
 from ipm_eval.loop.sense_ahead import SenseAhead
-from ipm_eval.loop.sensing import cart_lidar, gnss_boot_x
+from ipm_eval.loop.sensing import cart_lidar, gnss_boot_x, gnss_cart_hint
 from ipm_eval.metrics.errors import neighbourhood_mae
 from ipm_eval.perception.ipm_output import IPMOutput, impact_cell_of
 from ipm_eval.perception.sources import (
@@ -471,6 +471,7 @@ class ClosedLoop:
                 truth_impact_xy_m=impact if truth else None,
                 truth_ipm=truth_msg if truth else None,
                 boot_xyz_cart_m=boot,
+                hint_T_world_cart=gnss_cart_hint(self._gnss, t, world, s),
             )
             clock = time.perf_counter()
             obs = self.perception.observe(frame)

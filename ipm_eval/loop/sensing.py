@@ -45,6 +45,25 @@ def gnss_boot_x(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> f
     return float(boot_tractor[0] + scenario.tractor.antenna_to_cart_centre_m)
 
 
+def gnss_cart_hint(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -> np.ndarray:
+    """(4, 4) float64 the cart pose the GNSS pair gives, world frame, m: the combine where
+    it is (the IPM rides it), the tractor at the relative position of Eq. 5.1-5.2 from the
+    last fixes with the tractor fix's heading, and the cart where the aligned layout puts
+    it behind the tractor (``antenna_to_cart_centre_m``) on level ground, its floor
+    ``floor_height_m`` up. Only a hint: it knows nothing of the cart's swing on its hitch,
+    its pitch, roll or heave. Uses the fixes of the last :func:`gnss_boot_x` poll."""
+    relative = gnss.relative_position(t_s)
+    yaw = -gnss.tractor_heading_rad()
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    tractor_xy = np.asarray(world.T_world_combine[:2, 3], dtype=np.float64) + relative
+    back = scenario.tractor.antenna_to_cart_centre_m
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s_], [s_, c]]
+    T[:2, 3] = tractor_xy - back * np.array([c, s_])
+    T[2, 3] = scenario.cart.floor_height_m
+    return T
+
+
 def cart_lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarray]:
     """A function world, rng → the scenario's perception LiDAR's points in the cart frame
     ((n, 3) float64 m, returns only)."""

@@ -66,7 +66,9 @@ class PerceptionFrame:
     cart:
         The cart's geometry.
     T_world_cart:
-        (4, 4) float64 cart pose from the vehicle state (GNSS), m.
+        (4, 4) float64 the cart's true pose, m: privileged (no real IPM is told it). The
+        ``stereo``, ``stereo+fusion`` and ``lidar_benchmark`` sources are handed it; the
+        ``stereo_tracked`` ones find the cart themselves from ``hint_T_world_cart``.
     stream:
         The auger state (boot position, exit velocity, on/off).
     stereo:
@@ -84,6 +86,11 @@ class PerceptionFrame:
     boot_xyz_cart_m:
         The auger boot in the cart frame, m, as the loop's plant has it (what fusion steps
         its model with); None when the frame was made by hand.
+    hint_T_world_cart:
+        (4, 4) float64 the cart pose the GNSS pair gives (Eq. 5.1-5.4,
+        :func:`ipm_eval.loop.sensing.gnss_cart_hint`): what a real IPM receives; it knows
+        nothing of the cart's swing on its hitch, pitch, roll or heave. None when the frame
+        was made by hand.
     """
 
     t_s: float
@@ -96,6 +103,7 @@ class PerceptionFrame:
     truth_impact_xy_m: tuple[float, float] | None = None
     truth_ipm: IPMOutput | None = None
     boot_xyz_cart_m: tuple[float, float, float] | None = None
+    hint_T_world_cart: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -159,6 +167,44 @@ class StereoPerception:
         )
 
 
+class TrackedStereoPerception:
+    """The reference stereo IPM finding the cart itself from the GNSS hint
+    (:class:`ipm_eval.perception.tracking_ipm.TrackingStereoIPM`): never handed the true
+    pose; ``not_ready`` (reason ``cart_lost``) when its tracker has no pose."""
+
+    name = "stereo_tracked"
+    sensors: tuple[str, ...] = ("stereo",)
+
+    def __init__(self) -> None:
+        from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
+
+        self.ipm = TrackingStereoIPM()
+        #: The last frame's result (its tracker state and believed pose), for diagnostics.
+        self.last: Any = None
+
+    def reset(self) -> None:
+        """Forget the track (a new run)."""
+        self.ipm.reset()
+        self.last = None
+
+    def observe(self, frame: PerceptionFrame) -> IPMOutput:
+        cap = frame.stereo
+        if cap is None:
+            raise ValueError("stereo perception needs frame.stereo")
+        if frame.hint_T_world_cart is None:
+            raise ValueError("stereo_tracked perception needs frame.hint_T_world_cart")
+        self.last = self.ipm.analyse(
+            cap.left,
+            cap.right,
+            cap.rig,
+            frame.hint_T_world_cart,
+            frame.cart,
+            frame.t_s,
+            stream=frame.stream,
+        )
+        return self.last.result.output  # type: ignore[no-any-return]
+
+
 class LidarBenchmarkPerception:
     """The LiDAR benchmark pipeline (section 3.1.4) as an IPM: its filled heightmap on
     the IPM grid, the impact cell from the trajectory on that surface."""
@@ -192,7 +238,8 @@ class PerceptionError(ValueError):
 
 def make_perception(source: str, scenario: Scenario) -> Perception:
     """The perception called ``source``: ``ground_truth``, ``lidar_benchmark``, ``stereo``,
-    ``stereo+fusion`` (the stereo IPM in a
+    ``stereo_tracked`` (:class:`TrackedStereoPerception`), ``stereo+fusion`` or
+    ``stereo_tracked+fusion`` (the stereo IPM in a
     :class:`~ipm_eval.fusion.fusing.FusingPerception` for ``scenario``) or
     ``plugin:module:factory`` (``factory(scenario)``, called once here). Raises
     :class:`PerceptionError` with a one-line message for anything else."""
@@ -204,6 +251,12 @@ def make_perception(source: str, scenario: Scenario) -> Perception:
         from ipm_eval.fusion.fusing import FusingPerception
 
         return FusingPerception.from_scenario(StereoPerception(), scenario)
+    if source == "stereo_tracked":
+        return TrackedStereoPerception()
+    if source == "stereo_tracked+fusion":
+        from ipm_eval.fusion.fusing import FusingPerception
+
+        return FusingPerception.from_scenario(TrackedStereoPerception(), scenario)
     if source == "lidar_benchmark":
         return LidarBenchmarkPerception()
     module_name, factory_name = parse_plugin(source)
@@ -234,7 +287,7 @@ def parse_plugin(source: str) -> tuple[str, str]:
     if len(parts) != 3 or parts[0] != "plugin" or not all(parts[1:]):
         raise PerceptionError(
             f"perception {source!r}: expected ground_truth, lidar_benchmark, stereo, "
-            "stereo+fusion or plugin:module:factory"
+            "stereo+fusion, stereo_tracked, stereo_tracked+fusion or plugin:module:factory"
         )
     return parts[1], parts[2]
 

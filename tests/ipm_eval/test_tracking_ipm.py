@@ -85,3 +85,32 @@ def test_reset_and_time_are_checked(frame) -> None:
     ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 0.0)
     with pytest.raises(ValueError, match="finite"):
         ipm.analyse(left, right, rig, np.full((4, 4), np.nan), world.cart, 2.0)
+
+
+def test_the_tracked_source_never_reads_the_true_pose(frame) -> None:
+    """The ``stereo_tracked`` source answers the same with the frame's true cart pose
+    replaced by garbage: it reads only the hint."""
+    import scenes
+    from ipm_eval.perception.sources import PerceptionFrame, make_perception
+    from ipm_eval.perception.stereo_ipm import StreamState
+    from sensors.capture import StereoCapture
+
+    world, rig, left, right = frame
+    cap = StereoCapture(rig=rig, left=left, right=right, exposure_s=(0.004, 0.004))
+    stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, False)
+    hint = world.T_world_cart @ _offset(0.5, -0.3, 4.0)
+    answers = []
+    for told in (world.T_world_cart, np.full((4, 4), np.nan)):
+        source = make_perception("stereo_tracked", scenes.load_scenario("default"))
+        frame_in = PerceptionFrame(
+            t_s=1.0, cart=world.cart, T_world_cart=told, stream=stream, stereo=cap,
+            hint_T_world_cart=hint,
+        )  # fmt: skip
+        answers.append(source.observe(frame_in))
+    assert answers[0].status == "active"
+    np.testing.assert_array_equal(answers[0].heights_m, answers[1].heights_m)
+    no_hint = PerceptionFrame(
+        t_s=1.0, cart=world.cart, T_world_cart=hint, stream=stream, stereo=cap
+    )
+    with pytest.raises(ValueError, match="hint_T_world_cart"):
+        make_perception("stereo_tracked", scenes.load_scenario("default")).observe(no_hint)
