@@ -22,7 +22,7 @@ from typing import Any
 import pytest
 from bounded import TIMEOUT_S, child_env, run
 
-from grainsim.dataset_format import DATASET_ENTRIES, DATASET_FORMAT, LOCK_FILE
+from grainsim.dataset_format import DATASET_ENTRIES, DATASET_FORMAT, DATASET_VERSION, LOCK_FILE
 from grainsim.dataset_writer import output_lock, plan_job, run_dataset
 from grainsim.datasets import load
 from scenes import load_scenario
@@ -103,10 +103,10 @@ NOT_A_RECORD = {
     "a list": ("[1, 2]", "format must be 'grainsim.dataset', got 'list'"),
     "a newer version": (
         json.dumps({"format": DATASET_FORMAT, "version": 99, "cameras": [], "lidars": []}),
-        "dataset.json version must be 1, got 99",
+        f"dataset.json version must be {DATASET_VERSION}, got 99",
     ),
     "no camera list": (
-        json.dumps({"format": DATASET_FORMAT, "version": 1}),
+        json.dumps({"format": DATASET_FORMAT, "version": DATASET_VERSION}),
         "dataset.json cameras and lidars must be lists of names",
     ),
     "not JSON": ("{", "unreadable: Expecting property name"),
