@@ -162,13 +162,13 @@ def worker_init(threads: int) -> None:
     """Pin a worker to ``threads`` threads (0: leave the libraries' defaults); run before
     the process's OpenGL context exists. Mesa's llvmpipe counts ``LP_NUM_THREADS`` helper
     threads besides the caller, 0 meaning it rasterizes on the calling thread, so one
-    thread is ``LP_NUM_THREADS=0``. Numba reads ``NUMBA_NUM_THREADS`` when it is imported,
-    usually before a worker's initializer runs, so its parallel loops are also limited at
-    run time (their rows are independent: the bytes do not depend on it)."""
+    thread is ``LP_NUM_THREADS=0``. Numba's parallel loops are limited at run time
+    (``numba.set_num_threads``; their rows are independent: the bytes do not depend on
+    it), not through ``NUMBA_NUM_THREADS``: numba refuses a change of that variable once
+    its threads run, as they do in a reused worker process."""
     if threads > 0:
         os.environ["LP_NUM_THREADS"] = str(threads if threads > 1 else 0)
-        for var in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS"):
-            os.environ[var] = str(threads)
+        os.environ["OMP_NUM_THREADS"] = str(threads)
         import numba
 
         most = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
