@@ -68,6 +68,10 @@ FIELD_PRESET = "field_dust"
 #: and the field ground-truth loop at least this times the clean one's speed.
 TARGET_FIELD_WALL_RATIO = 1.2
 TARGET_FIELD_GT_SPEED_RATIO = 0.9
+#: The loop fed the true cart pose, timed beside the tracking one (``stereo+fusion``) in
+#: the same run, and the peer whose window and sense-ahead variants are compared (the IPM
+#: handed the pose is the one that reads a window).
+GIVEN_POSE_PEER = "stereo_given_pose+fusion"
 
 
 def run(quick: bool) -> dict[str, Any]:
@@ -89,13 +93,17 @@ def run(quick: bool) -> dict[str, Any]:
     best_gt = max(gt, key=lambda m: m["realtime_factor"])
     best_field_gt = max(field_gt, key=lambda m: m["realtime_factor"])
     duration = QUICK_STEREO_DURATION_S if quick else STEREO_DURATION_S
-    runs, field_runs = [], []
+    runs, field_runs, given_runs = [], [], []
     for _ in range(1 if quick else STEREO_REPEATS):
         runs.append(run_loop(dataclasses.replace(s, duration_s=duration), "stereo+fusion").metrics)
+        given_runs.append(
+            run_loop(dataclasses.replace(s, duration_s=duration), GIVEN_POSE_PEER).metrics
+        )
         field_runs.append(
             run_loop(dataclasses.replace(field, duration_s=duration), "stereo+fusion").metrics
         )
     stereo = max(runs, key=lambda m: m["realtime_factor"])
+    given = max(given_runs, key=lambda m: m["realtime_factor"])
     field_stereo = max(field_runs, key=lambda m: m["realtime_factor"])
     ticks = round(duration * s.perception.rate_hz) + 1
     per_tick_ms = {k: 1000.0 * v / ticks for k, v in stereo["stage_wall_s"].items()}
@@ -105,7 +113,7 @@ def run(quick: bool) -> dict[str, Any]:
     peer_runs: dict[str, list[float]] = {name: [] for name in PEERS}
     for _ in range(1 if quick else PEER_ROUNDS):
         for name, (full, ahead) in PEERS.items():
-            run = run_loop(peer_s, "stereo+fusion", full_frames=full, sense_ahead=ahead)
+            run = run_loop(peer_s, GIVEN_POSE_PEER, full_frames=full, sense_ahead=ahead)
             peer_runs[name].append(run.metrics["realtime_factor"])
     stereo_runs = [m["realtime_factor"] for m in runs]
     gt_runs = [m["realtime_factor"] for m in gt]
@@ -122,6 +130,14 @@ def run(quick: bool) -> dict[str, Any]:
             k: 1000.0 * v / ticks for k, v in field_stereo["stage_wall_s"].items()
         },
         "field_mae_m": field_stereo["mae_m"],
+        "field_auto_stops": field_stereo["auto_stops"],
+        "mae_m": stereo["mae_m"],
+        "auto_stops": stereo["auto_stops"],
+        "rtf_given_pose": given["realtime_factor"],
+        "rtf_given_pose_runs": [m["realtime_factor"] for m in given_runs],
+        "given_pose_mae_m": given["mae_m"],
+        "given_pose_auto_stops": given["auto_stops"],
+        "tracking_wall_ratio": stereo["wall_s"] / given["wall_s"],
         "target_field_wall_ratio": TARGET_FIELD_WALL_RATIO,
         "target_field_gt_speed_ratio": TARGET_FIELD_GT_SPEED_RATIO,
         "shot_noise": shot_noise,
@@ -145,6 +161,16 @@ def run(quick: bool) -> dict[str, Any]:
         "target_rtf_ground_truth": TARGET_RTF_GROUND_TRUTH,
         "seed_fusion_rtf_matlab": 15.0,
     }
+
+
+def _mae(mae_m: dict[str, Any], stops: int) -> str:
+    """``camera X cm / fusion Y cm, N auto-stops`` of a run's metrics."""
+
+    def cm(key: str) -> str:
+        value = mae_m.get(key, {}).get("mean") if isinstance(mae_m.get(key), dict) else None
+        return "n/a" if value is None else f"{100.0 * value:.1f} cm"
+
+    return f"camera {cm('camera')} / fusion {cm('fusion')}, {stops} auto-stops"
 
 
 def main(args: argparse.Namespace, reporter: Reporter) -> int:
@@ -182,6 +208,13 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             f"{TARGET_RTF_STEREO:g}",
         ],
         [
+            f"{GIVEN_POSE_PEER} (handed the true cart pose), 1280x720",
+            f"{figures['rtf_given_pose']:.2f}",
+            f"{statistics.median(figures['rtf_given_pose_runs']):.2f}",
+            str(len(figures["rtf_given_pose_runs"])),
+            f"tracking's wall: {figures['tracking_wall_ratio']:.2f}x",
+        ],
+        [
             "ground_truth",
             f"{figures['rtf_ground_truth']:.0f}",
             f"{figures['rtf_ground_truth_median']:.0f}",
@@ -216,7 +249,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         ]
         for name, rtf in peers.items()
     ]
-    peer_header = f"stereo+fusion ({shot}) over the first {figures['peer_duration_s']:g} s"
+    peer_header = f"{GIVEN_POSE_PEER} ({shot}) over the first {figures['peer_duration_s']:g} s"
     peer_table = reporter.table(
         [peer_header, "real-time factor, best run", "median of runs", "default's speed-up (best)"],
         peer_rows,
@@ -235,7 +268,16 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         f"{figures['stereo_ticks_sensed_ahead']} of {figures['stereo_ticks'] - 1} ticks were "
         "sensed while the tick before was perceived and controlled (the others again after "
         "the control changed). The figure is the best run (the machine is shared), the "
-        f"median next to it; images formed with `{shot}` shot noise (the scenario's camera)."
+        f"median next to it; images formed with `{shot}` shot noise (the scenario's camera). "
+        "stereo+fusion finds the cart itself (the tracking IPM); "
+        f"{GIVEN_POSE_PEER} is the same loop handed the true cart pose, run in turn with it. "
+        "Eq. 6.11 MAE (camera / fusion, mean) and auto-stops of the best runs: tracking "
+        + _mae(figures["mae_m"], figures["auto_stops"])
+        + "; handed the pose "
+        + _mae(figures["given_pose_mae_m"], figures["given_pose_auto_stops"])
+        + f"; {FIELD_PRESET} tracking "
+        + _mae(figures["field_mae_m"], figures["field_auto_stops"])
+        + "."
     )
     reporter.write_results(args, "loop", table, note, peer_table)
     reporter.figures(figures)

@@ -1,8 +1,9 @@
 """``grainsim evaluate-frames``: the reference IPM and the LiDAR benchmark pipeline scored
 frame by frame against the ground truth, across a scenario's fill states and conditions.
 
-The command line of :mod:`grainsim.evaluation` (the conditions, the figures and the files
-written are described there). The library's names are importable from here too.
+The command line of :mod:`grainsim.evaluation` (the reference IPMs of ``--ipm``, the
+conditions, the figures and the files written are described there). The library's names
+are importable from here too.
 """
 
 from __future__ import annotations
@@ -12,52 +13,64 @@ from typing import Any
 
 from grainsim.evaluation import (
     CONDITIONS,
+    DEFAULT_IPM,
     DEFAULT_P,
     DEFAULT_Q,
     DEFAULT_STATES,
     DUSTY_AIR_PER_M3,
     DUSTY_LENS_PARTICLES,
+    GNSS_RNG_OFFSET,
+    IPM_MODES,
     RAIN_DROPS,
     Condition,
     EvaluationPlan,
     FrameRecord,
     check_conditions,
+    check_ipm,
     check_states,
     condition_camera,
     condition_world,
     evaluate,
     fill_state_times,
+    gnss_hint,
     ipm_figures,
     make_plan,
     run_evaluation,
     stereo_camera,
     summarise,
+    track_figures,
 )
 from scenes import load_scenario
 
 __all__ = [
     "CONDITIONS",
+    "DEFAULT_IPM",
     "DEFAULT_P",
     "DEFAULT_Q",
     "DEFAULT_STATES",
     "DUSTY_AIR_PER_M3",
     "DUSTY_LENS_PARTICLES",
+    "GNSS_RNG_OFFSET",
+    "IPM_MODES",
     "RAIN_DROPS",
     "Condition",
     "EvaluationPlan",
     "FrameRecord",
     "add_parser",
     "check_conditions",
+    "check_ipm",
     "check_states",
     "condition_camera",
     "condition_world",
     "evaluate",
     "fill_state_times",
+    "gnss_hint",
     "ipm_figures",
     "make_plan",
     "run_evaluation",
     "stereo_camera",
     "summarise",
+    "track_figures",
 ]
 
 #: The options of the command, by the parameter of the library they set.
@@ -69,6 +82,7 @@ _OPTIONS = {
     "resolution": "--resolution",
     "p": "--p",
     "q": "--q",
+    "ipm": "--ipm",
 }
 
 
@@ -90,6 +104,7 @@ def _cmd(args: argparse.Namespace) -> int:
             resolution=resolution(args.resolution),
             p=args.p,
             q=args.q,
+            ipm=args.ipm,
         )
     summary, written = run_evaluation(plan, out, quiet=args.quiet)
     rows = []
@@ -100,6 +115,7 @@ def _cmd(args: argparse.Namespace) -> int:
                     name,
                     figures["frames"],
                     _fmt_rate(figures["not_ready_rate"]),
+                    _fmt_rate(figures["cart_lost_rate"]),
                     _fmt_cm(figures["mae_m"]),
                     _fmt_rate(figures["coverage"]),
                 )
@@ -111,11 +127,13 @@ def _cmd(args: argparse.Namespace) -> int:
                 "lidar_benchmark",
                 lid["fill_states"],
                 "-",
+                "-",
                 _fmt_cm(lid["mae_m"]),
                 _fmt_rate(lid["coverage"]),
             )
         )
-    report.table(("source", "frames", "not ready", "MAE cm", "coverage"), rows)
+    report.info(f"reference IPM: {summary['ipm_mode']}")
+    report.table(("source", "frames", "not ready", "cart lost", "MAE cm", "coverage"), rows)
     report.info(f"confidently wrong: {_fmt_rate(summary['ipm']['confidently_wrong_rate'])}")
     report.info(f"wrote {len(written)} files into {shown(out)}")
     return 0
@@ -149,5 +167,13 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--resolution", default=None, help="WIDTHxHEIGHT (default: the camera's)")
     p.add_argument("--p", type=int, default=DEFAULT_P, help="Eq. 6.11 half-window along x")
     p.add_argument("--q", type=int, default=DEFAULT_Q, help="Eq. 6.11 half-window across")
+    p.add_argument(
+        "--ipm",
+        default=DEFAULT_IPM,
+        help=(
+            f"reference IPM: {IPM_MODES[0]} (default; finds the cart from the GNSS hint, as "
+            f"in the field) or {IPM_MODES[1]} (handed the true cart pose, privileged)"
+        ),
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd)

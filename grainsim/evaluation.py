@@ -8,16 +8,38 @@ lighting preset, whether the auger pours, airborne dust, dust on the lens, raind
 Every (fill state, condition) pair is one stereo frame; the LiDAR pipeline, which does
 not depend on the light, runs once per fill state.
 
+Which reference IPM runs (:data:`IPM_MODES`, ``--ipm``):
+
+``tracked`` (the default)
+    The IPM as it works in the field (:class:`ipm_eval.perception.tracking_ipm.TrackingStereoIPM`):
+    it finds the cart's rim in its own images, starting from the cart pose the GNSS pair
+    gives (:func:`ipm_eval.loop.sensing.gnss_cart_hint`, after
+    :func:`~ipm_eval.loop.sensing.gnss_boot_x` polled a fresh
+    :class:`scenes.gnss.GnssPair` at the frame's time; the pair's noise is drawn from
+    ``frame_rng(seed, GNSS_RNG_OFFSET + frame)``, :func:`gnss_hint`). Frames are
+    independent fill states, so every frame gets a fresh tracker and acquires from its
+    hint. A frame whose rim is not found is ``not_ready`` with reason ``cart_lost``.
+``given_pose``
+    The IPM handed the cart's true pose (:class:`ipm_eval.perception.stereo_ipm.StereoIPM`):
+    privileged, no field IPM knows it; it measures the heights alone.
+
 Per frame the stereo IPM is scored on the IPM grid (:func:`ipm_eval.heightmap_errors`,
 the Eq. 6.11 window around the impact cell) and on the grain pixels against the true
 disparity (KITTI D1, Middlebury bad-2). A frame is *confidently wrong* when the IPM says
 ``active`` and its MAE is over 15 cm (:func:`ipm_eval.metrics.confidently_wrong`, the
 verdict ``grainsim score`` gives too: an MAE of exactly three 5 cm steps is not over).
+With ``tracked``, the tracker's state after the frame (``track_state``: ``acquire``,
+``track`` or ``lost``; empty when it was not asked, the rim being out of view) and the
+error of its cart-in-camera pose against the true one
+(:func:`ipm_eval.metrics.tracking.rim_pose_error`: ``rim_translation_error_m``,
+``rim_yaw_error_deg``, NaN without a pose) are in the frame's row; with ``given_pose``
+they are empty. A ``cart_lost`` frame is ``not_ready`` and counts as every ``not_ready``
+frame does.
 
 Outputs: ``frames.csv`` (one row per stereo frame), ``lidar.csv`` (one row per fill
 state), ``figures/frame_NNNN_<condition>.png`` (truth, estimate and error maps),
-``summary.json``, and ``timing.json`` (the IPM's wall time per frame: the only file that
-differs between two runs of the same command).
+``summary.json`` (:func:`summarise`), and ``timing.json`` (the IPM's wall time per frame:
+the only file that differs between two runs of the same command).
 
 Bad arguments raise :class:`grainsim.errors.InputError` naming the parameter (or
 :class:`scenes.ScenarioError` for a camera the scenario lacks) before anything is
@@ -40,6 +62,7 @@ import numpy as np
 
 from grainsim.errors import InputError
 from ipm_eval.metrics.records import csv_cell, json_ready
+from ipm_eval.metrics.tracking import CART_LOST_REASON
 from scenes import Scenario
 from scenes.constants import BUSHEL_M3
 from scenes.world import (
@@ -53,6 +76,7 @@ from scenes.world import (
 
 if TYPE_CHECKING:
     from ipm_eval.perception.ipm_output import IPMOutput
+    from ipm_eval.perception.rim_tracker import TrackResult
 
 #: Eq. 6.11 window half-sizes around the impact cell, cells (chosen: ±3 along the cart,
 #: ±3 across, about 0.8 m × 0.6 m on the IPM grid of a Parker 1348).
@@ -66,6 +90,13 @@ DUSTY_AIR_PER_M3 = 3000.0
 DUSTY_LENS_PARTICLES = 3000
 #: Raindrops on each lens in the rain condition (chosen).
 RAIN_DROPS = 20
+#: The reference IPMs ``evaluate-frames`` can run (module docstring), the default first.
+IPM_MODES = ("tracked", "given_pose")
+DEFAULT_IPM = IPM_MODES[0]
+#: Offset of the GNSS noise streams in ``frame_rng(seed, k)``: frame k's pair draws from
+#: ``GNSS_RNG_OFFSET + k`` (chosen: apart from the captures' k < 6,000, at most 1,000
+#: states of 6 conditions, and the LiDAR's 10,000 + state).
+GNSS_RNG_OFFSET = 20_000
 
 
 @dataclass(frozen=True)
@@ -105,6 +136,7 @@ class EvaluationPlan:
     conditions: tuple[Condition, ...]
     p: int = DEFAULT_P
     q: int = DEFAULT_Q
+    ipm: str = DEFAULT_IPM
 
 
 def fill_state_times(scenario: Scenario, n: int) -> tuple[float, ...]:
@@ -140,6 +172,13 @@ def check_conditions(
     return tuple(CONDITIONS[c] for c in names)
 
 
+def check_ipm(ipm: str) -> str:
+    """``ipm``: one of :data:`IPM_MODES`."""
+    if ipm not in IPM_MODES:
+        raise InputError("ipm", f" {ipm!r}: unknown reference IPM; allowed: {', '.join(IPM_MODES)}")
+    return ipm
+
+
 def stereo_camera(
     scenario: Scenario, camera: str | None, resolution: tuple[int, int] | None
 ) -> CameraSpec:
@@ -172,10 +211,12 @@ def make_plan(
     resolution: tuple[int, int] | None = None,
     p: int = DEFAULT_P,
     q: int = DEFAULT_Q,
+    ipm: str = DEFAULT_IPM,
 ) -> EvaluationPlan:
     """Check the arguments against the scenario; raise :class:`InputError` naming the bad
-    one."""
+    one. ``ipm``: the reference IPM, one of :data:`IPM_MODES` (module docstring)."""
     check_states(states)
+    check_ipm(ipm)
     chosen = check_conditions(conditions, list(CONDITIONS))
     for name, v in (("p", p), ("q", q)):
         if not (isinstance(v, int) and 0 <= v <= 32):
@@ -196,6 +237,7 @@ def make_plan(
         chosen,
         p,
         q,
+        ipm,
     )
 
 
@@ -272,6 +314,43 @@ def ipm_figures(
     }
 
 
+def gnss_hint(scenario: Scenario, world: WorldState, index: int) -> np.ndarray:
+    """(4, 4) float64 the cart pose the GNSS pair gives for stereo frame ``index`` of
+    ``world`` (world frame, m): a fresh :class:`scenes.gnss.GnssPair` drawing from
+    ``frame_rng(scenario.seed, GNSS_RNG_OFFSET + index)``, polled once at the world's time
+    (:func:`ipm_eval.loop.sensing.gnss_boot_x`), then
+    :func:`ipm_eval.loop.sensing.gnss_cart_hint`."""
+    from ipm_eval.loop.sensing import gnss_boot_x, gnss_cart_hint
+    from scenes.gnss import GnssPair
+    from sensors.capture import frame_rng
+
+    gnss = GnssPair(frame_rng(scenario.seed, GNSS_RNG_OFFSET + index))
+    gnss_boot_x(gnss, world.t_s, world, scenario)
+    return gnss_cart_hint(gnss, world.t_s, world, scenario)
+
+
+def track_figures(track: TrackResult | None, T_cam_cart_true: np.ndarray) -> dict[str, Any]:
+    """The tracker's columns of one frame in ``frames.csv``.
+
+    track: the tracker's step of the frame (``TrackedResult.track``), None when it was not
+    asked (rim out of view, or the ``given_pose`` IPM). T_cam_cart_true: (4, 4) true cart
+    pose in the left camera's frame, m (inv(rig.left.T_world_cam) @ T_world_cart).
+    Returns ``track_state`` (the state after the step, "" without one) and
+    ``rim_translation_error_m``, ``rim_yaw_error_deg`` of the tracked pose
+    (:func:`ipm_eval.metrics.tracking.rim_pose_error`), NaN without a pose.
+    """
+    from ipm_eval.metrics.tracking import rim_pose_error
+
+    moved = yaw = math.nan
+    if track is not None and track.T_cam_cart is not None:
+        moved, yaw = rim_pose_error(T_cam_cart_true, track.T_cam_cart)
+    return {
+        "track_state": "" if track is None else track.state,
+        "rim_translation_error_m": moved,
+        "rim_yaw_error_deg": yaw,
+    }
+
+
 def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
     """Run the plan: yields one :class:`FrameRecord` per stereo frame and, once per fill
     state with a LiDAR, a dict of the LiDAR pipeline's figures (key ``"lidar"``)."""
@@ -279,6 +358,7 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
     from ipm_eval.perception.ipm_output import IPMOutput
     from ipm_eval.perception.lidar_benchmark import benchmark_heightmap
     from ipm_eval.perception.stereo_ipm import StereoIPM, StreamState
+    from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
     from render.geometry import Label
     from sensors.capture import StereoCapturer, frame_rng
 
@@ -318,17 +398,29 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
                 cw, frame_rng(s.seed, index), truth=("disparity", "labels")
             )
             stream = StreamState(cw.boot_world_m, cw.exit_velocity_cart_mps, cw.auger_on)
-            start = time.perf_counter()
-            res = ipm.analyse(
-                capture.left,
-                capture.right,
-                capture.rig,
-                cw.T_world_cart,
-                cw.cart,
-                t_s,
-                stream=stream,
-            )
-            ms = 1000.0 * (time.perf_counter() - start)
+            track: TrackResult | None = None
+            if plan.ipm == "tracked":
+                hint = gnss_hint(s, cw, index)
+                start = time.perf_counter()
+                tracked = TrackingStereoIPM(ipm).analyse(
+                    capture.left, capture.right, capture.rig, hint, cw.cart, t_s, stream=stream
+                )
+                ms = 1000.0 * (time.perf_counter() - start)
+                res, track = tracked.result, tracked.track
+            else:
+                start = time.perf_counter()
+                res = ipm.analyse(
+                    capture.left,
+                    capture.right,
+                    capture.rig,
+                    cw.T_world_cart,
+                    cw.cart,
+                    t_s,
+                    stream=stream,
+                )
+                ms = 1000.0 * (time.perf_counter() - start)
+            T_cam_cart_true = np.linalg.inv(capture.rig.left.T_world_cam) @ cw.T_world_cart
+            pose = track_figures(track, T_cam_cart_true)
             out = res.output
             figures = ipm_figures(out, truth, truth_cell, plan.p, plan.q)
             row: dict[str, Any] = {
@@ -340,6 +432,7 @@ def evaluate(plan: EvaluationPlan) -> Iterator[FrameRecord | dict[str, Any]]:
                 "status": out.status,
                 "reason": res.reason,
                 "valid_share": round(res.valid_share, 6),
+                **pose,
                 **{k: v for k, v in figures.items() if k != "confidently_wrong"},
                 "d1": math.nan,
                 "bad2": math.nan,
@@ -359,15 +452,25 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(finite)) if finite else None
 
 
-def summarise(rows: Sequence[dict[str, Any]], lidar: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """``summary.json``: per condition the mean MAE and coverage over its ``active``
-    frames, its ``not_ready`` rate, the confidently-wrong rate over all frames, and the
-    LiDAR pipeline's mean MAE and coverage. Means over no frame are null."""
+def summarise(
+    rows: Sequence[dict[str, Any]],
+    lidar: Sequence[dict[str, Any]],
+    ipm_mode: str = DEFAULT_IPM,
+) -> dict[str, Any]:
+    """``summary.json``: the reference IPM run (``ipm_mode``, :data:`IPM_MODES`); per
+    condition the mean MAE and coverage over its ``active`` frames, its ``not_ready``
+    rate, its ``cart_lost`` rate (frames with reason ``cart_lost`` over its frames, 0 for
+    ``given_pose``) and the mean rim pose errors over its frames with a tracked pose; the
+    confidently-wrong rate over all frames, and the LiDAR pipeline's mean MAE and
+    coverage. Means over no frame are null."""
     ipm: dict[str, Any] = {}
     for name in dict.fromkeys(r["condition"] for r in rows):
         mine = [r for r in rows if r["condition"] == name]
         active = [r for r in mine if r["status"] == "active"]
         ipm[name] = {
+            "cart_lost_rate": sum(r["reason"] == CART_LOST_REASON for r in mine) / len(mine),
+            "rim_translation_error_m": _mean([r["rim_translation_error_m"] for r in mine]),
+            "rim_yaw_error_deg": _mean([r["rim_yaw_error_deg"] for r in mine]),
             "frames": len(mine),
             "active_frames": len(active),
             "not_ready_rate": 1.0 - len(active) / len(mine),
@@ -382,7 +485,7 @@ def summarise(rows: Sequence[dict[str, Any]], lidar: Sequence[dict[str, Any]]) -
         sum(r["confidently_wrong"] for r in rows) / len(rows) if rows else None
     )
     ipm["frames"] = len(rows)
-    summary: dict[str, Any] = {"ipm": ipm}
+    summary: dict[str, Any] = {"ipm": ipm, "ipm_mode": ipm_mode}
     summary["lidar_benchmark"] = {
         "fill_states": len(lidar),
         "mae_m": _mean([x["mae_m"] for x in lidar]),
@@ -449,7 +552,7 @@ def run_evaluation(
             else:
                 lidar.append(item["lidar"])
     rows = [r.row for r in records]
-    summary = summarise(rows, lidar)
+    summary = summarise(rows, lidar, plan.ipm)
     out.mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(exist_ok=True)
     written = []

@@ -181,8 +181,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--perception",
         default=None,
-        help="ground_truth, lidar_benchmark, stereo, stereo+fusion, stereo_tracked, "
-        "stereo_tracked+fusion or plugin:module:factory "
+        help="ground_truth, lidar_benchmark, stereo, stereo+fusion, stereo_given_pose, "
+        "stereo_given_pose+fusion or plugin:module:factory "
         "(default: the scenario's perception.source)",
     )
     p.add_argument(

@@ -1,6 +1,7 @@
 """Reading a folder of prediction files (the format is in :mod:`grainsim.scoring`): per
-frame, the IPM message and the optional disparity, each read back or reported as a
-:class:`Problem` (missing, malformed, or a file of no frame) that never stops a run.
+frame, the IPM message (with the cart pose the perception believes, when it gives one) and
+the optional disparity, each read back or reported as a :class:`Problem` (missing,
+malformed, or a file of no frame) that never stops a run.
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ MAX_NPZ_BYTES = 64 * MIB
 #: The arrays of an IPM ``.npz`` that are read, and the most bytes each may declare in its
 #: ``.npy`` header (chosen: the grid in float64, the largest legitimate member); the grid
 #: arrays must declare the shape of the grid itself. Checked before an array is read.
-NPZ_MEMBERS = ("heights_m", "mask", "status", "timestamp_s", "impact_cell")
+NPZ_MEMBERS = ("heights_m", "mask", "status", "timestamp_s", "impact_cell", "T_world_cart")
+#: Shape of the optional cart pose, in the ``.npz`` and as nested lists in the ``.json``.
+POSE_SHAPE = (4, 4)
 MAX_NPZ_MEMBER_BYTES = IPM_GRID_SHAPE[0] * IPM_GRID_SHAPE[1] * 8
 #: Largest disparity file read: this many bytes per ground-truth pixel (a float64 ``.npy``)
 #: plus :data:`DISPARITY_SLACK_BYTES` (chosen: headers, and PNG coding that grows a little).
@@ -49,6 +52,10 @@ DISPARITY_SLACK_BYTES = MIB
 #: finite). Heights are compared in float64: one that float32 cannot hold (3.4e38 m and
 #: over) is a wrong height, not an unseen cell.
 MAX_HEIGHT_M = 1e150
+#: Largest coordinate of a predicted cart pose's translation read, m (chosen as
+#: :data:`MAX_HEIGHT_M`: its difference from the true pose, turned into the true cart's
+#: frame, and that vector's length stay finite in float64).
+MAX_POSE_TRANSLATION_M = 1e150
 
 _ZIP_MAGIC = b"PK\x03\x04"
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -82,10 +89,55 @@ class IPMPrediction:
     ``heights_m``: (32, 18) float64, m relative to the near rim, NaN = not seen; the
     message's float32 heights, except where a seen height is too large for float32 (the
     message holds inf there), which hold the file's height quantised in float64.
+    ``T_world_cart``: (4, 4) float64 rigid cart pose the perception believes, world frame,
+    m (:func:`checked_pose`), or None when the file gives none.
     """
 
     message: IPMOutput
     heights_m: np.ndarray
+    T_world_cart: np.ndarray | None = None
+
+
+def checked_pose(value: Any) -> np.ndarray:
+    """A predicted cart pose as (4, 4) float64; ValueError naming ``T_world_cart`` unless
+    it is finite and rigid (:func:`ipm_eval.metrics.tracking.rigid_pose`: rotation
+    orthonormal to 1e-6, determinant +1, bottom row (0, 0, 0, 1)) with every translation
+    coordinate within ±:data:`MAX_POSE_TRANSLATION_M` m."""
+    from ipm_eval.metrics.tracking import rigid_pose
+
+    pose = rigid_pose(value, "IPM T_world_cart")
+    if not np.all(np.abs(pose[:3, 3]) <= MAX_POSE_TRANSLATION_M):
+        raise ValueError(
+            f"IPM T_world_cart translation must be within ±{MAX_POSE_TRANSLATION_M:g} m, got "
+            f"{pose[:3, 3].tolist()!r}"
+        )
+    return pose
+
+
+def _json_pose(value: Any) -> np.ndarray | None:
+    """The ``T_world_cart`` of an IPM JSON document: None when absent or null, else 4 lists
+    of 4 numbers read as :func:`checked_pose`."""
+    if value is None:
+        return None
+    rows, cols = POSE_SHAPE
+    if not (
+        isinstance(value, list)
+        and len(value) == rows
+        and all(isinstance(r, list) and len(r) == cols for r in value)
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for r in value for v in r)
+    ):
+        raise ValueError(
+            f"IPM JSON T_world_cart must be {rows} lists of {cols} numbers (a row-major pose) "
+            f"or null, got {_summary(value)}"
+        )
+    return checked_pose(np.array(value, dtype=np.float64))
+
+
+def _summary(value: Any) -> str:
+    """What a JSON value is, briefly: its type, and its length for a list."""
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return type(value).__name__
 
 
 def _quantised_f64(heights_m: np.ndarray) -> np.ndarray:
@@ -131,7 +183,8 @@ def _read_json(data: bytes) -> IPMPrediction:
         [[math.nan if v is None else v for v in row] for row in doc["heights_m"]],
         dtype=np.float64,
     )
-    return IPMPrediction(message, _checked_heights(message, raw))
+    pose = _json_pose(doc.get("T_world_cart"))
+    return IPMPrediction(message, _checked_heights(message, raw), pose)
 
 
 def _npy_header(member: Any) -> tuple[tuple[int, ...], np.dtype[Any]]:
@@ -163,6 +216,10 @@ def _check_npz_members(data: bytes) -> None:
                 raise ValueError(
                     f"IPM npz {key} must have shape {IPM_GRID_SHAPE}, got {shape} (declared)"
                 )
+            if key == "T_world_cart" and shape != POSE_SHAPE:
+                raise ValueError(
+                    f"IPM npz T_world_cart must have shape {POSE_SHAPE}, got {shape} (declared)"
+                )
             nbytes = math.prod(shape) * dtype.itemsize
             if nbytes > MAX_NPZ_MEMBER_BYTES:
                 raise ValueError(
@@ -181,7 +238,9 @@ def _read_npz(path: Path, data: bytes) -> IPMPrediction:
         message = IPMOutput.from_npz(path)
     with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
         raw = np.asarray(arrays["heights_m"])
-    return IPMPrediction(message, _checked_heights(message, raw))
+        given = np.asarray(arrays["T_world_cart"]) if "T_world_cart" in arrays else None
+    pose = None if given is None else checked_pose(given)
+    return IPMPrediction(message, _checked_heights(message, raw), pose)
 
 
 def read_ipm_prediction(
@@ -193,7 +252,8 @@ def read_ipm_prediction(
     at most :data:`MAX_NPZ_BYTES` (``.npz``) or :data:`MAX_JSON_BYTES` (``.json``) is read,
     an ``.npz`` array only once its header declares what :data:`NPZ_MEMBERS` allows; any
     other file, and one that does not parse (nested too deeply, a number out of range, a
-    seen height that is not finite or beyond :data:`MAX_HEIGHT_M`), is malformed.
+    seen height that is not finite or beyond :data:`MAX_HEIGHT_M`, a ``T_world_cart``
+    that :func:`checked_pose` refuses), is malformed.
     """
     present = [fid + s for s in IPM_SUFFIXES if (pred_dir / (fid + s)).exists()]
     if not present:

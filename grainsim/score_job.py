@@ -33,6 +33,7 @@ from grainsim.scoring import (
     open_dataset,
     score_disparity,
     score_frame,
+    score_pose,
     score_predictions,
     summarise,
 )
@@ -59,6 +60,7 @@ __all__ = [
     "read_ipm_prediction",
     "score_disparity",
     "score_frame",
+    "score_pose",
     "score_predictions",
     "summarise",
 ]
@@ -122,6 +124,7 @@ def _cmd(args: argparse.Namespace) -> int:
         )
     m = o["mean_over_active_frames"]
     d = o["disparity_pooled"]["all"]
+    pose = o["cart_pose"]
     report.table(
         ("figure", "value"),
         [
@@ -136,6 +139,9 @@ def _cmd(args: argparse.Namespace) -> int:
             ("coverage", _fmt(m["coverage"], 100, " %")),
             ("share over 15 cm", _fmt(m["share_over_15cm"], 100, " %")),
             (f"Eq. 6.11 MAE cm (p={args.p}, q={args.q})", _fmt(m["neighbourhood_mae_m"], 100)),
+            ("frames with a cart pose", pose["frames"]),
+            ("cart pose translation error cm", _fmt(pose["rim_translation_error_m"], 100)),
+            ("cart pose yaw error deg", _fmt(pose["rim_yaw_error_deg"])),
             ("frames with disparity", o["disparity_pooled"]["frames"]),
             ("D1-all (pooled, KITTI: missing interpolated)", _fmt(d["d1"], 100, " %")),
             ("disparity density", _fmt(d["density"], 100, " %")),
@@ -157,7 +163,8 @@ def add_parser(sub: Any) -> None:
             "Score one IPM prediction per frame (PRED_DIR/<frame_id>.npz or .json, as "
             "ipm_eval.IPMOutput.to_npz / to_json write them; <frame_id> is the frame's "
             "folder name under DIR/frames, e.g. 000000), optionally with a disparity "
-            "(<frame_id>_disparity.png, KITTI uint16, or .npy, float px), against the "
+            "(<frame_id>_disparity.png, KITTI uint16, or .npy, float px) and a cart pose "
+            "(T_world_cart in the IPM file), against the "
             "dataset's ground truth; `python -m pydoc grainsim.scoring` describes the files "
             "and every figure."
         ),

@@ -20,7 +20,14 @@ digits, zero-padded (``000000``, ``000001``, ...; :func:`frame_id`,
     quantised on read), NaN = not seen; ``mask`` (32, 18) bool, True where seen (it is
     authoritative); ``status`` ``"active"`` or ``"not_ready"``; ``timestamp_s`` float64,
     s; ``impact_cell`` (2,) int64 (i along the cart, j across it, j = 0 at the near rim)
-    or empty (npz) / null (JSON) for none.
+    or empty (npz) / null (JSON) for none. Optionally the cart pose the perception
+    believes, ``T_world_cart``: in the ``.npz`` a (4, 4) float member, in the ``.json``
+    4 lists of 4 numbers (row-major; null or absent for none), mapping cart coordinates
+    into the dataset's world frame (``p_world = T_world_cart @ p_cart``, the frame of the
+    calibration's ``T_world_left``). It must be finite and rigid (rotation orthonormal to
+    1e-6, determinant +1, bottom row (0, 0, 0, 1); translation within ±1e150 m), else the
+    frame is malformed. ``IPMOutput.to_npz`` does not write it: add it with
+    ``np.savez(path, **arrays, T_world_cart=T)`` or ``doc["T_world_cart"] = T.tolist()``.
 ``<frame_id>_disparity.png`` *or* ``<frame_id>_disparity.npy`` (optional)
     The left disparity of the dataset's stereo camera (``--camera``, default its first),
     at the camera's resolution: the PNG as KITTI uint16 (value = disparity · 256 px,
@@ -64,7 +71,12 @@ Figures
 Per frame (:func:`ipm_eval.heightmap_errors` against the dataset's IPM grid): MAE, bias,
 RMSE, NMAD, coverage, share of cells with |error| > 15 cm; the Eq. 6.11 neighbourhood
 MAE in a (2p+1) × (2q+1) window around the *true* impact cell (when the frame has one);
-the distance between the predicted and the true impact cell, cells; and, when a disparity
+the distance between the predicted and the true impact cell, cells; when the prediction
+gives a cart pose, its error against the frame's true cart pose (the manifest's
+``T_world_cart``, :func:`ipm_eval.metrics.tracking.rim_pose_error`):
+``rim_translation_error_m``, the distance of the predicted cart origin from the true one
+in m, and ``rim_yaw_error_deg``, the turn about the true cart's z axis in degrees (NaN
+without a pose); and, when a disparity
 is supplied, its figures over all valid ground-truth pixels (``all``) and over the grain
 pixels (``grain``, from ``labels_legend.json``):
 
@@ -96,7 +108,8 @@ cell have no MAE and are left out of the error means, not of the coverage mean);
 ``not_ready`` rate over the frames with a readable IPM file; the confidently-wrong rate
 over the same frames (as ``grainsim evaluate-frames``: active and wrong, per frame); the
 disparity figures pooled the KITTI devkit's way (outlier and pixel counts summed over every
-frame with a disparity, then divided).
+frame with a disparity, then divided); ``cart_pose``: the frames that gave a cart pose and
+the mean of each pose error over them (whatever their status).
 
 Output: ``FILE`` (default ``PRED_DIR/scores.json``) holds the overall figures, the problem
 list and the per-frame table; ``FILE`` with suffix ``.csv`` holds the per-frame table
@@ -131,6 +144,7 @@ from grainsim.dataset_format import (
     format_problem,
     frame_id,
     label_name,
+    pose_key,
 )
 from grainsim.errors import InputError, shown
 from grainsim.evaluation import DEFAULT_P, DEFAULT_Q
@@ -163,6 +177,7 @@ __all__ = [
     "read_ipm_prediction",
     "score_disparity",
     "score_frame",
+    "score_pose",
     "score_predictions",
     "summarise",
 ]
@@ -200,6 +215,8 @@ FRAME_COLUMNS: tuple[str, ...] = (
     "impact_cell_error_cells",
     "neighbourhood_mae_m",
     "neighbourhood_n_available",
+    "rim_translation_error_m",
+    "rim_yaw_error_deg",
     "disparity",
     "disparity_file",
     *(f"{r}_{n}" for r in DISPARITY_REGIONS for n in _DISPARITY_FIGURES + _DISPARITY_COUNTS),
@@ -354,6 +371,30 @@ def score_frame(
         row["neighbourhood_mae_m"] = math.nan
         row["neighbourhood_n_available"] = 0
     return row
+
+
+def score_pose(T_world_cart: np.ndarray, T_world_cart_true: np.ndarray) -> dict[str, float]:
+    """The cart pose figures of one frame: ``rim_translation_error_m`` (m) and
+    ``rim_yaw_error_deg`` (deg) of the predicted (4, 4) world-frame pose against the true
+    one (:func:`ipm_eval.metrics.tracking.rim_pose_error`)."""
+    from ipm_eval.metrics.tracking import rim_pose_error
+
+    moved, yaw = rim_pose_error(T_world_cart_true, T_world_cart)
+    return {"rim_translation_error_m": moved, "rim_yaw_error_deg": yaw}
+
+
+def _true_cart_pose(frame: Any, k: int, dataset_dir: str | Path) -> np.ndarray:
+    """(4, 4) float64 the frame's true cart pose, world frame, m (the manifest row's
+    ``T_world_cart``: 16 float64, row-major); InputError when the dataset lacks it."""
+    key = pose_key("cart")
+    values = frame.meta.get(key)
+    if values is None or len(values) != 16:
+        raise InputError(
+            "dataset_dir",
+            f" {shown(dataset_dir)}: frame {k}: the manifest has no true cart pose ({key}) to "
+            "score a predicted T_world_cart against",
+        )
+    return np.asarray(values, dtype=np.float64).reshape(4, 4)
 
 
 def interpolate_background(disparity_px: np.ndarray) -> np.ndarray:
@@ -527,6 +568,10 @@ def score_predictions(
                         heights_m=prediction.heights_m,
                     )
                 )
+                if prediction.T_world_cart is not None:
+                    row.update(
+                        score_pose(prediction.T_world_cart, _true_cart_pose(frame, k, dataset_dir))
+                    )
             sample = frame.stereo.get(cam) if cam is not None else None
             truth_px = None if sample is None else sample.disparity_px
             shape = None if truth_px is None else truth_px.shape
@@ -584,6 +629,12 @@ def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> 
             "impact_cell_error_cells",
         )
     }
+    posed = [r for r in scored if math.isfinite(r["rim_translation_error_m"])]
+    cart_pose = {
+        "frames": len(posed),
+        "rim_translation_error_m": _mean([r["rim_translation_error_m"] for r in posed]),
+        "rim_yaw_error_deg": _mean([r["rim_yaw_error_deg"] for r in posed]),
+    }
     with_disp = [r for r in frames if r["disparity"] == "ok"]
     disparity: dict[str, Any] = {"frames": len(with_disp)}
     for region in DISPARITY_REGIONS:
@@ -621,6 +672,7 @@ def summarise(frames: Sequence[dict[str, Any]], problems: Sequence[Problem]) -> 
         "confidently_wrong_frames": wrong,
         "confidently_wrong_rate": _share(wrong, len(scored)),
         "mean_over_active_frames": means,
+        "cart_pose": cart_pose,
         "disparity_pooled": disparity,
         "problems": {
             "ipm_missing": count("missing", "ipm"),

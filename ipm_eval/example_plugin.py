@@ -14,17 +14,19 @@ object with
 ``frame`` also carries what the real IPM receives over Ethernet: ``t_s``, ``cart``,
 ``stream`` (boot position, exit velocity, auger on) and ``hint_T_world_cart``, the cart
 pose the GNSS pair gives (seed Eq. 5.1-5.4; blind to the cart's swing on its hitch, its
-pitch and roll). ``T_world_cart`` is the cart's true pose: privileged, no real IPM is
-told it. A perception that must find the cart itself, as a real one does, starts from
-the hint (:class:`ipm_eval.perception.sources.TrackedStereoPerception` does; its rim
-tracker needs the 1280 × 720 images of the presets, and loses the cart at 320 × 180).
+pitch and roll). ``frame.stereo.rig`` is the rig as calibrated (the mount with the auger
+at rest and the scenario's ``calibration_error``), not the true camera pose. The true cart
+pose is privileged: a plug-in gets it (``frame.privileged_T_world_cart``) only by naming
+``"true_cart_pose"`` in its ``sensors``, which no real IPM could.
 ``grainsim loop`` calls the factory once per run, with the scenario as the run uses it;
 the optional ``reset()``, ``name`` and ``stereo_window`` are in
 :mod:`ipm_eval.perception.sources`.
 
-This one runs the reference stereo IPM handed the true pose (so that it runs at the
-small sizes of the examples) and fills each unseen cell with the nearest seen cell of
-its row (a user's post-processing), so the controller sees whole rows.
+This one runs the reference stereo IPM, which finds the cart itself from the hint
+(:class:`ipm_eval.perception.sources.StereoPerception`; its rim tracker needs images of
+640 × 360 or more), and fills each unseen cell with the nearest seen cell of its row (a
+user's post-processing), so the controller sees whole rows. It keeps the track between
+frames, so it passes the loop's ``reset()`` on.
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ class RowFilledStereo:
 
     def __init__(self) -> None:
         self._stereo = StereoPerception()
+
+    def reset(self) -> None:
+        """A new run: forget the track."""
+        self._stereo.reset()
 
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
         out = self._stereo.observe(frame)

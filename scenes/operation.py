@@ -15,8 +15,8 @@ PERCEPTION_SOURCES = (
     "lidar_benchmark",
     "stereo",
     "stereo+fusion",
-    "stereo_tracked",
-    "stereo_tracked+fusion",
+    "stereo_given_pose",
+    "stereo_given_pose+fusion",
 )
 
 

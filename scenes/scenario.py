@@ -52,6 +52,7 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 
+from scenes.calibration import CalibrationErrorSpec
 from scenes.field import ArticulationSpec, TerrainSpec, VibrationSpec
 from scenes.fill_model import CELL_RANGE_M, GrainFillModel, grid_size
 from scenes.heightmap import Heightmap, load_heightmap_npz
@@ -192,6 +193,7 @@ class Scenario:
     articulation: ArticulationSpec = field(default_factory=ArticulationSpec)
     vibration: VibrationSpec = field(default_factory=VibrationSpec)
     rising_dust: RisingDustSpec = field(default_factory=RisingDustSpec)
+    calibration_error: CalibrationErrorSpec = field(default_factory=CalibrationErrorSpec)
     cameras: tuple[CameraSpec, ...] = ()
     lidars: tuple[LidarMountSpec, ...] = ()
     controller: ControllerSpec = field(default_factory=ControllerSpec)

@@ -14,6 +14,7 @@ so that the boot is at the unload path's cart-frame (x, y); the tractor's antenn
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Callable
@@ -53,6 +54,20 @@ IMAGE_SIZE_RULE = (
     f"width and height must be in [{MIN_IMAGE_SIDE_PX}, {MAX_IMAGE_SIDE_PX}] px and "
     f"width × height at most {MAX_IMAGE_PIXELS:,} px (3840 × 2160)"
 )
+#: Fewest fill steps between two checkpoints a :class:`Timeline` keeps (chosen: 25 steps
+#: of the default 0.2 s are 5 s of unload, about 13 ms of stepping at the default cart's
+#: 0.085 m cells, against well under 1 ms to copy the plants).
+MIN_CHECKPOINT_STEPS = 25
+#: Most bytes of arrays a :class:`Timeline`'s checkpoints hold together; their spacing
+#: doubles from :data:`MIN_CHECKPOINT_STEPS` until checkpoints over the whole scenario fit
+#: (chosen: the default 384 s unload then keeps one every 100 steps, 19 of about 1.8 MB,
+#: so that a time asked out of order replays at most 20 s; a dataset worker keeps four
+#: timelines, 160 MB at most).
+CHECKPOINT_BUDGET_BYTES = 40_000_000
+#: Levels of containers :func:`_array_bytes` looks into for arrays (chosen: the deepest
+#: arrays of a checkpoint, the points of the plume's pending puff, are in a list in the
+#: puff in the plume in the checkpoint's pair, four levels down).
+_ARRAY_BYTES_DEPTH = 4
 
 
 def image_size_allowed(width_px: int, height_px: int) -> bool:
@@ -264,6 +279,24 @@ def world_after(world: WorldState, dt_s: float) -> WorldState:
     )
 
 
+def _array_bytes(value: object, depth: int) -> int:
+    """Bytes of the numpy arrays in ``value``, looking ``depth`` levels into tuples, lists,
+    dicts and objects' attributes."""
+    if isinstance(value, np.ndarray):
+        return int(value.nbytes)
+    if depth <= 0:
+        return 0
+    if isinstance(value, dict):
+        items: list[object] = list(value.values())
+    elif isinstance(value, (tuple, list)):
+        items = list(value)
+    elif hasattr(value, "__dict__"):
+        items = list(vars(value).values())
+    else:
+        return 0
+    return sum(_array_bytes(item, depth - 1) for item in items)
+
+
 def translation(xyz: tuple[float, float, float] | np.ndarray) -> np.ndarray:
     """(4, 4) float64 pure translation."""
     T = np.eye(4)
@@ -275,8 +308,13 @@ class Timeline:
     """World states of a scenario over time, driven by the grain fill model (and, with
     rising dust, the dust plume it raises).
 
-    Times must be asked in any order; asking for an earlier time than the last one
-    replays from t = 0 (the model is deterministic, so the answer is the same).
+    Times may be asked in any order. While it steps, the timeline keeps copies of its
+    plants (checkpoints) every few steps, at most :data:`CHECKPOINT_BUDGET_BYTES` of them
+    (thinned evenly past it); a time is made from the latest state at hand at or before
+    it (the current one, a checkpoint, or t = 0), so an earlier time than the last one
+    replays from a checkpoint instead of from t = 0. The plants are deterministic and a
+    checkpoint is an exact copy, so the answer does not depend on the order the times
+    were asked in.
     """
 
     def __init__(self, scenario: Scenario) -> None:
@@ -286,17 +324,56 @@ class Timeline:
         self.field = Field(scenario) if Field.active(scenario) else None
         self._model: GrainFillModel | None = None
         self._plume: DustPlume | None = None
-        self._t_s = 0.0
         self._steps = 0
+        self._checkpoint_steps = MIN_CHECKPOINT_STEPS
+        self._checkpoints: dict[int, tuple[tuple[GrainFillModel, DustPlume | None], int]] = {}
 
-    def _restart(self) -> GrainFillModel:
+    def _restart(self) -> None:
         from scenes.plume import DustPlume
 
         self._model = self.scenario.fill_model()
         self._plume = DustPlume.of(self.scenario)
-        self._t_s = 0.0
         self._steps = 0
+
+    def _resume(self, target_steps: int) -> GrainFillModel:
+        """The fill model at the latest state at hand at or before ``target_steps`` steps:
+        the current one, a copy of the latest checkpoint, or a new one at t = 0."""
+        kept = max((k for k in self._checkpoints if k <= target_steps), default=-1)
+        current = self._steps if self._model is not None and self._steps <= target_steps else -1
+        if kept > current:
+            plants, _ = self._checkpoints[kept]
+            self._model, self._plume = copy.deepcopy(plants)
+            self._steps = kept
+        elif current < 0:
+            self._restart()
+        assert self._model is not None  # set by one of the branches or before
         return self._model
+
+    def _checkpoint(self) -> None:
+        """Keep a copy of the plants at the current step. While checkpoints of this size
+        at the current spacing over the whole scenario would pass
+        :data:`CHECKPOINT_BUDGET_BYTES`, the spacing doubles, keeping the checkpoints at
+        its multiples: each one kept was at most the budget over the number the spacing
+        gives, so together they are within it."""
+        assert self._model is not None  # checkpoints are taken while stepping it
+        plants = copy.deepcopy((self._model, self._plume))
+        size = _array_bytes(plants, _ARRAY_BYTES_DEPTH)
+        self._checkpoints[self._steps] = (plants, size)
+        last = self._steps_at(self.scenario.duration_s)
+        while (last // self._checkpoint_steps) * size > CHECKPOINT_BUDGET_BYTES:
+            self._checkpoint_steps *= 2
+        self._checkpoints = {
+            k: v for k, v in self._checkpoints.items() if k % self._checkpoint_steps == 0
+        }
+
+    def _steps_at(self, t_s: float) -> int:
+        """Fill steps made by ``t_s``."""
+        return math.floor(t_s / self.scenario.fill.dt_s + 1e-9)
+
+    @property
+    def checkpoint_steps(self) -> tuple[int, ...]:
+        """The step counts of the checkpoints kept, in increasing order."""
+        return tuple(sorted(self._checkpoints))
 
     def world_at(self, t_s: float) -> WorldState:
         """The world at ``t_s`` seconds (0 <= t_s <= duration)."""
@@ -304,10 +381,8 @@ class Timeline:
         if not (math.isfinite(t_s) and 0.0 <= t_s <= s.duration_s):
             raise ValueError(f"t_s must be in [0, {s.duration_s:g}] s, got {t_s!r}")
         dt = s.fill.dt_s
-        target_steps = math.floor(t_s / dt + 1e-9)
-        model = self._model
-        if model is None or target_steps < self._steps:
-            model = self._restart()
+        target_steps = self._steps_at(t_s)
+        model = self._resume(target_steps)
         while self._steps < target_steps:
             t0 = self._steps * dt
             boot, flow = self._boot_cart(t0), s.unload.flow_m3s(t0)
@@ -319,6 +394,8 @@ class Timeline:
                 boot = world.motion.pour_cart_m
             model.step(boot, flow, dt)
             self._steps += 1
+            if self._steps % self._checkpoint_steps == 0 and self._steps not in self._checkpoints:
+                self._checkpoint()
         return self._state(t_s, model)
 
     def _boot_cart(self, t_s: float) -> tuple[float, float, float]:

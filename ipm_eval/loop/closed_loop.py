@@ -89,6 +89,7 @@ from scenes.machine_sync import MachineSync
 from scenes.plume import DustPlume
 from scenes.scenario import Scenario
 from scenes.world import compose_world
+from sensors.calibration import calibrated_rig_for
 
 __all__ = [
     "SERIES_COLUMNS",
@@ -253,11 +254,12 @@ class ClosedLoop:
 
             base = Path(s.source).parent if s.source else None
             self._capturer = StereoCapturer(s.camera(spec.camera), base_dir=base)
-            if not self.full_frames and self.recorder is None:
+            if not self.full_frames and self.recorder is None and "true_cart_pose" in sensors:
                 self._window_of = getattr(self.perception, "stereo_window", None)
         if "lidar" in sensors:
             self._lidar = cart_lidar(s)
         self._truth_asked = "truth" in sensors
+        self._pose_asked = "true_cart_pose" in sensors
         # loaded here, before the run's wall clock starts
         from ipm_eval.perception.stereo_ipm import StreamState
         from sensors.capture import frame_rng
@@ -398,10 +400,12 @@ class ClosedLoop:
         if not spec.in_outage(t):
             capturer = self._capturer
             if capturer is not None:
+                believed = calibrated_rig_for(capturer, world, s)
                 window = None
                 if self._window_of is not None:
-                    window = self._window_of(capturer.rig(world), world.T_world_cart, s.cart)
+                    window = self._window_of(believed, world.T_world_cart, s.cart)
                 tick.stereo = capturer.capture(world, frame_rng(s.seed, k), window=window)
+                tick.rig_calibrated = believed
             if self._lidar is not None:
                 tick.lidar_points = self._lidar(world, frame_rng(s.seed, k))
         tick.sensors_s = time.perf_counter() - clock
@@ -458,20 +462,23 @@ class ClosedLoop:
                 fusion_s = estimating.fusion_wall_s
         else:
             truth = self._truth_asked
+            stereo = tick.stereo
+            if stereo is not None:
+                stereo = dataclasses.replace(stereo, rig=tick.rig_calibrated)
             frame = PerceptionFrame(
                 t_s=t,
                 cart=cart,
-                T_world_cart=world.T_world_cart,
                 stream=self._stream_state(
                     world.boot_world_m, world.exit_velocity_cart_mps, auger_on
                 ),
-                stereo=tick.stereo,
+                stereo=stereo,
                 lidar_points_cart=tick.lidar_points,
                 truth=tick.surface if truth else None,
                 truth_impact_xy_m=impact if truth else None,
                 truth_ipm=truth_msg if truth else None,
                 boot_xyz_cart_m=boot,
                 hint_T_world_cart=gnss_cart_hint(self._gnss, t, world, s),
+                privileged_T_world_cart=world.T_world_cart if self._pose_asked else None,
             )
             clock = time.perf_counter()
             obs = self.perception.observe(frame)
@@ -617,6 +624,7 @@ class _Tick:
     surface: Any
     world: Any
     stereo: Any = None
+    rig_calibrated: Any = None
     lidar_points: np.ndarray | None = None
     sensors_s: float = 0.0
     plant_s: float = 0.0

@@ -66,9 +66,14 @@ def gnss_cart_hint(gnss: GnssPair, t_s: float, world: Any, scenario: Scenario) -
 
 def cart_lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.ndarray]:
     """A function world, rng → the scenario's perception LiDAR's points in the cart frame
-    ((n, 3) float64 m, returns only)."""
+    as the cart-mounted pipeline believes them ((n, 3) float64 m, returns only): the
+    LiDAR's own points mapped with its calibrated pose ``T_cart_lidar @ E``, ``E`` the
+    scenario's ``calibration_error`` drawn for part ``"lidar"``
+    (:func:`scenes.calibration.calibration_offset`; docs/calibration.md). Zero error maps
+    them with the true ``T_cart_lidar``."""
     from render.meshes import build_scene, update_scene
     from render.raycast import Raycaster
+    from scenes.calibration import calibration_offset
     from sensors.lidar import Lidar
 
     name = scenario.perception.lidar
@@ -78,6 +83,8 @@ def cart_lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.nd
             f"perception.lidar {name!r}: no such LiDAR (lidars: {', '.join(mounts) or 'none'})"
         )
     lidar = Lidar.from_mount_spec(mounts[name])
+    error = scenario.calibration_error
+    offset = None if error.zero else calibration_offset(error, scenario.seed, "lidar")
     raycaster = Raycaster()
     meshes: list[Any] = []
 
@@ -88,6 +95,8 @@ def cart_lidar(scenario: Scenario) -> Callable[[Any, np.random.Generator], np.nd
             meshes.append(build_scene(world))
         cloud = lidar.scan(world, "raycast", rng=rng, scene=meshes[0], raycaster=raycaster)
         T = np.linalg.inv(world.T_world_cart) @ lidar.pose(world)
+        if offset is not None:
+            T = T @ offset
         p = cloud.xyz[cloud.valid]
         return np.asarray(p @ T[:3, :3].T + T[:3, 3], dtype=np.float64)
 

@@ -36,7 +36,12 @@ with x.
 3. Robust Gauss-Newton on the six pose parameters over the wall-top points, each point
    weighted by its noise (``σ² = POINT_SIGMA_M² + (depth_noise_per_m · Z²)²``, the stereo
    depth noise growing with the square of the depth Z) and by Huber's weight, with gates
-   shrinking over :data:`GATES_M` (track starts at :data:`TRACK_FIRST_GATE`).
+   shrinking over :data:`GATES_M` (track starts at :data:`TRACK_FIRST_GATE`). Points more
+   than :data:`MAX_INSIDE_M` inside the interior never enter (grain at rim height). With
+   the image the stages run on the rim's edges alone first, and the points join from
+   stage :data:`EDGE_LED_POINTS_FROM_STAGE`: once grain is heaped to the rim, points at rim
+   height inside the walls outnumber the wall tops' and would drag a wide-gated fit onto
+   the grain, while the edges of the wall tops against the ground stay where they are.
 
 **What the data must show** (the reason of a :class:`RimFit`):
 
@@ -53,10 +58,10 @@ with x.
 With both long sides and an end in view every one of the six parameters is determined:
 yaw, y, height, pitch and roll from the long sides, x from the end.
 
-**A known limit.** The side counts say which wall tops have points, not that the points
-are wall tops: with a side missing from the view and grain heaped to rim height near that
-wall, the grain's edge can stand in for it and the fit can be ``ok`` and wrong (on
-synthetic points with one long side left out: 26 cm and 3.3° off).
+**A known limit.** Without the image the side counts say which wall tops have points,
+not that the points are wall tops: with a side missing from the view and grain heaped to
+rim height near that wall, the grain's edge can stand in for it and the fit can be ``ok``
+and wrong (on synthetic points with one long side left out: 26 cm and 3.3° off).
 
 **Stereo geometry.** Long rims parallel to the stereo baseline are edges along the
 epipolar lines and give SGBM nothing to match: with the default scenario's auger mount
@@ -146,6 +151,15 @@ TRACK_FIRST_GATE = 1
 #: (chosen: 3σ keeps the far rim's depth-noisy points; the cap keeps the ground out).
 GATE_SIGMAS = 3.0
 MAX_GATE_M = 0.3
+#: Points more than this inside the interior's edge are left out of every stage, m.
+#: Chosen: grain heaped to rim height stands anywhere inside the walls, and a ridge of it
+#: 0.3–0.7 m inside the near wall outnumbers the wall top's points ten to one (measured on
+#: scenario A at 38–45 s); 0.15 m holds the coarse search's ~0.1 m error of a wall top.
+MAX_INSIDE_M = 0.15
+#: With the image, the stages run on the rim's edges alone first, and the points join
+#: from this stage (chosen: its 0.12 m gates keep grain that the coarse pose put on a wall
+#: top out, while the points still fix the rim plane's height, pitch and roll).
+EDGE_LED_POINTS_FROM_STAGE = 2
 #: Gauss-Newton iterations per stage and the step that ends a stage, m or rad (chosen:
 #: the fit is nearly linear once the points are assigned, measured 2–4 iterations a
 #: stage; 0.1 mm and 0.006° are far below the fit's noise).
@@ -181,10 +195,11 @@ JUMP_SLACK_DEG = 1.0
 TRACK_REGION_MARGIN_M = 0.6
 #: Candidates of the coarse search refined when acquiring with the image, and how far apart
 #: they must be, m or deg. Chosen: the ring slid along the cart onto the spout or the grain
-#: can outscore the true pose on the coarse raster; refined, the edges tell them apart (the
-#: fit with the most inliers wins), at ~15 ms a candidate. 0.5 m and 4° separate the
+#: can outscore the true pose on the coarse raster (with a full cart the true pose ranked
+#: 5th to 8th among the peaks on scenario A); refined, the edges tell them apart (the fit
+#: with the most edge inliers wins), at ~15 ms a candidate. 0.5 m and 4° separate the
 #: coarse search's distinct peaks from its neighbouring cells.
-ACQUIRE_EDGE_CANDIDATES = 4
+ACQUIRE_EDGE_CANDIDATES = 8
 CANDIDATE_SEPARATION_M = 0.5
 CANDIDATE_SEPARATION_DEG = 4.0
 #: Weight of one edge pixel laid on the rim plane in the coarse search, against 1 for a
@@ -530,7 +545,14 @@ def _fit_from(
     """The fit refined from the pose ``T`` (the band points ``q`` in its cart frame, their
     σ ``sigma``), from stage ``first``, with the image's edges when ``image`` is set."""
     edge_term = None if image is None else _EdgeTerm(image, T, cart)
-    E, iterations = _refine(q, sigma, cart, first, edge_term)
+    if edge_term is None:
+        E, iterations = _refine(q, sigma, cart, first)
+    else:
+        E, led = _refine(q[:0], sigma[:0], cart, first, edge_term)
+        E, iterations = _refine(
+            q, sigma, cart, max(first, EDGE_LED_POINTS_FROM_STAGE), edge_term, E
+        )
+        iterations += led
     last = len(GATES_M) - 1
     _, _, counts, sum_wr2, sum_w = _accumulate(
         q,
@@ -802,6 +824,7 @@ def _refine(
     cart: CartSpec,
     first_stage: int,
     edges: _EdgeTerm | None = None,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Robust Gauss-Newton: the (4, 4) offset E of the pose (the fit being ``T @ E``) that
     brings the points ``q0`` (cart frame of T) onto the wall tops and, with ``edges``, the
@@ -810,7 +833,7 @@ def _refine(
     the last fits the strips themselves. Each stage searches the edges within its range of
     ``rim_edges.SEARCH_RANGES_PX``."""
     geometry = _geometry(cart)
-    E = np.eye(4)
+    E = np.eye(4) if start is None else start
     iterations = 0
     last = len(GATES_M) - 1
     for stage in range(first_stage, len(GATES_M)):
@@ -823,6 +846,7 @@ def _refine(
                 GATES_M[stage],
                 HEIGHT_GATES_M[stage],
                 stage == last,
+                MAX_INSIDE_M,
             )
             used = int(counts[:4].sum())
             if edges is not None:

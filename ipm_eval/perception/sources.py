@@ -3,11 +3,23 @@
 A perception system gets a :class:`PerceptionFrame` every perception tick — the sensor
 data it asked for plus the vehicle state the real IPM receives over Ethernet — and
 answers with an :class:`~ipm_eval.perception.ipm_output.IPMOutput`. Its ``sensors`` attribute names
-what the loop must produce for it (``"stereo"``, ``"lidar"``, ``"truth"``), so nothing
-else is rendered: with ``ground_truth`` nothing is rendered at all.
+what the loop must produce for it (``"stereo"``, ``"lidar"``, ``"truth"``,
+``"true_cart_pose"``), so nothing else is rendered: with ``ground_truth`` nothing is
+rendered at all.
+
+What a real IPM receives, a frame holds: the formed images (or the cart-mounted LiDAR's
+points), the time, the auger state, the rig *as calibrated* (the mount's pose with the
+auger at rest and the scenario's seeded ``calibration_error``, docs/calibration.md; never
+the true camera pose) and the GNSS hint of the cart's pose (``hint_T_world_cart``, seed
+Eq. 5.1–5.4: it knows nothing of the cart's swing on its hitch, pitch or roll). The
+truth is privileged: the true surface only for ``"truth"`` (the ``ground_truth`` source)
+and the true cart pose (``privileged_T_world_cart``) only for ``"true_cart_pose"`` (the
+``*_given_pose`` sources, which measure the heightmap alone with the cart's pose handed
+over).
 
 :func:`make_perception` makes a source from its name. ``stereo+fusion`` is the reference
-stereo IPM wrapped in :class:`ipm_eval.fusion.fusing.FusingPerception`, which runs the
+stereo IPM (which finds the cart itself) wrapped in
+:class:`ipm_eval.fusion.fusing.FusingPerception`, which runs the
 fusion estimator (and the model-only predictor) behind it; the loop uses its estimate
 because the object offers one (:class:`~ipm_eval.fusion.fusing.EstimatingPerception`),
 not because of its name.
@@ -24,8 +36,9 @@ object perceives every tick. It may also have:
   the perception in its result and figures (``grainsim loop`` and ``run_loop`` use the
   source string);
 * ``stereo_window(rig, T_world_cart, cart) -> (rows, columns) | None`` (a stereo
-  perception that reads only part of the images): the slices of the pixels it will read
-  of both images of the frame (None = all). The loop then forms only those
+  perception handed the true cart pose, ``"true_cart_pose"``, that reads only part of the
+  images): the slices of the pixels it will read of both images of the frame (None =
+  all), given the rig as calibrated and the true pose. The loop then forms only those
   (:meth:`sensors.capture.StereoCapturer.capture`), each pixel exactly as in the whole
   image, so the answer is the same and the frame is cheaper.
 
@@ -35,7 +48,7 @@ object perceives every tick. It may also have:
 from __future__ import annotations
 
 import importlib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -52,7 +65,7 @@ if TYPE_CHECKING:
     from sensors.stereo import StereoCamera
 
 #: What a perception may ask the loop for.
-SENSOR_KINDS = ("stereo", "lidar", "truth")
+SENSOR_KINDS = ("stereo", "lidar", "truth", "true_cart_pose")
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,17 +77,17 @@ class PerceptionFrame:
     t_s:
         Time, s.
     cart:
-        The cart's geometry.
-    T_world_cart:
-        (4, 4) float64 the cart's true pose, m: privileged (no real IPM is told it). The
-        ``stereo``, ``stereo+fusion`` and ``lidar_benchmark`` sources are handed it; the
-        ``stereo_tracked`` ones find the cart themselves from ``hint_T_world_cart``.
+        The cart's geometry (its spec, as the operator enters it).
     stream:
         The auger state (boot position, exit velocity, on/off).
     stereo:
-        The formed stereo pair and its rig (None unless asked for).
+        The formed stereo pair and its rig as calibrated (None unless asked for): the
+        images are formed by the true rig, ``stereo.rig`` is the mount's pose with the
+        auger at rest times the scenario's calibration error
+        (:func:`sensors.calibration.calibrated_rig_for`).
     lidar_points_cart:
-        (n, 3) float64 LiDAR points in the cart frame, m, no-return rows dropped (None
+        (n, 3) float64 LiDAR points in the cart frame as the cart-mounted pipeline's
+        calibration has it (its calibration error applied), m, no-return rows dropped (None
         unless asked for).
     truth:
         The true grain surface (cart frame) — only for ``ground_truth`` (None otherwise).
@@ -91,11 +104,13 @@ class PerceptionFrame:
         :func:`ipm_eval.loop.sensing.gnss_cart_hint`): what a real IPM receives; it knows
         nothing of the cart's swing on its hitch, pitch, roll or heave. None when the frame
         was made by hand.
+    privileged_T_world_cart:
+        (4, 4) float64 the cart's true pose, m — privileged: no real IPM is told it. Only
+        for a perception whose ``sensors`` name ``"true_cart_pose"`` (None otherwise).
     """
 
     t_s: float
     cart: CartSpec
-    T_world_cart: np.ndarray
     stream: StreamState
     stereo: StereoCapture | None = None
     lidar_points_cart: np.ndarray | None = None
@@ -104,6 +119,7 @@ class PerceptionFrame:
     truth_ipm: IPMOutput | None = None
     boot_xyz_cart_m: tuple[float, float, float] | None = None
     hint_T_world_cart: np.ndarray | None = None
+    privileged_T_world_cart: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -133,11 +149,13 @@ class GroundTruthPerception:
         )
 
 
-class StereoPerception:
-    """The reference stereo-SGBM IPM (:class:`ipm_eval.perception.stereo_ipm.StereoIPM`)."""
+class GivenPoseStereoPerception:
+    """The reference stereo-SGBM IPM (:class:`ipm_eval.perception.stereo_ipm.StereoIPM`)
+    handed the cart's true pose — privileged (``"true_cart_pose"``): its errors are the
+    heightmap's alone, with no error of finding the cart."""
 
-    name = "stereo"
-    sensors: tuple[str, ...] = ("stereo",)
+    name = "stereo_given_pose"
+    sensors: tuple[str, ...] = ("stereo", "true_cart_pose")
 
     def __init__(self, ipm: Any | None = None) -> None:
         from ipm_eval.perception.stereo_ipm import StereoIPM
@@ -156,23 +174,28 @@ class StereoPerception:
         cap = frame.stereo
         if cap is None:
             raise ValueError("stereo perception needs frame.stereo")
+        if frame.privileged_T_world_cart is None:
+            raise ValueError(
+                "stereo_given_pose perception needs frame.privileged_T_world_cart (it asks "
+                "for 'true_cart_pose')"
+            )
         return self.ipm.process(
             cap.left,
             cap.right,
             cap.rig,
-            frame.T_world_cart,
+            frame.privileged_T_world_cart,
             frame.cart,
             frame.t_s,
             stream=frame.stream,
         )
 
 
-class TrackedStereoPerception:
-    """The reference stereo IPM finding the cart itself from the GNSS hint
-    (:class:`ipm_eval.perception.tracking_ipm.TrackingStereoIPM`): never handed the true
-    pose; ``not_ready`` (reason ``cart_lost``) when its tracker has no pose."""
+class StereoPerception:
+    """The reference stereo IPM as in the field: it finds the cart itself from the GNSS
+    hint (:class:`ipm_eval.perception.tracking_ipm.TrackingStereoIPM`), never handed the
+    true pose; ``not_ready`` (reason ``cart_lost``) when its tracker has no pose."""
 
-    name = "stereo_tracked"
+    name = "stereo"
     sensors: tuple[str, ...] = ("stereo",)
 
     def __init__(self) -> None:
@@ -192,7 +215,7 @@ class TrackedStereoPerception:
         if cap is None:
             raise ValueError("stereo perception needs frame.stereo")
         if frame.hint_T_world_cart is None:
-            raise ValueError("stereo_tracked perception needs frame.hint_T_world_cart")
+            raise ValueError("stereo perception needs frame.hint_T_world_cart")
         self.last = self.ipm.analyse(
             cap.left,
             cap.right,
@@ -207,7 +230,9 @@ class TrackedStereoPerception:
 
 class LidarBenchmarkPerception:
     """The LiDAR benchmark pipeline (section 3.1.4) as an IPM: its filled heightmap on
-    the IPM grid, the impact cell from the trajectory on that surface."""
+    the IPM grid, the impact cell from the trajectory on that surface. It rides the cart,
+    calibrated against it, so its points are in the cart frame; the boot's place in that
+    frame comes from the GNSS hint, as for the stereo IPM."""
 
     name = "lidar_benchmark"
     sensors: tuple[str, ...] = ("lidar",)
@@ -218,13 +243,16 @@ class LidarBenchmarkPerception:
 
         if frame.lidar_points_cart is None:
             raise ValueError("LiDAR perception needs frame.lidar_points_cart")
+        if frame.stream.auger_on and frame.hint_T_world_cart is None:
+            raise ValueError("LiDAR perception needs frame.hint_T_world_cart while the auger pours")
         out = extract_heightmap(frame.lidar_points_cart, np.eye(4), frame.cart)
         if not out.measured.any():
             return IPMOutput.not_ready(frame.t_s)
         grid = out.heightmap.to_ipm_grid(frame.cart.length_m, frame.cart.width_m)
         impact = None
         if frame.stream.auger_on:
-            T_cart_world = np.linalg.inv(frame.T_world_cart)
+            assert frame.hint_T_world_cart is not None  # checked above
+            T_cart_world = np.linalg.inv(frame.hint_T_world_cart)
             boot = T_cart_world @ np.append(frame.stream.boot_world_m, 1.0)
             impact = measured_impact_xy(
                 grid, frame.cart, boot[:3], frame.stream.exit_velocity_cart_mps
@@ -237,26 +265,26 @@ class PerceptionError(ValueError):
 
 
 def make_perception(source: str, scenario: Scenario) -> Perception:
-    """The perception called ``source``: ``ground_truth``, ``lidar_benchmark``, ``stereo``,
-    ``stereo_tracked`` (:class:`TrackedStereoPerception`), ``stereo+fusion`` or
-    ``stereo_tracked+fusion`` (the stereo IPM in a
+    """The perception called ``source``: ``ground_truth``, ``lidar_benchmark``, ``stereo``
+    (:class:`StereoPerception`, which finds the cart itself), ``stereo_given_pose``
+    (:class:`GivenPoseStereoPerception`, privileged), ``stereo+fusion`` or
+    ``stereo_given_pose+fusion`` (that stereo IPM in a
     :class:`~ipm_eval.fusion.fusing.FusingPerception` for ``scenario``) or
     ``plugin:module:factory`` (``factory(scenario)``, called once here). Raises
     :class:`PerceptionError` with a one-line message for anything else."""
     if source == "ground_truth":
         return GroundTruthPerception()
-    if source == "stereo":
-        return StereoPerception()
-    if source == "stereo+fusion":
+    stereo: dict[str, Callable[[], Perception]] = {
+        "stereo": StereoPerception,
+        "stereo_given_pose": GivenPoseStereoPerception,
+    }
+    base, _, fused = source.partition("+")
+    if base in stereo and fused in ("", "fusion"):
+        if not fused:
+            return stereo[base]()
         from ipm_eval.fusion.fusing import FusingPerception
 
-        return FusingPerception.from_scenario(StereoPerception(), scenario)
-    if source == "stereo_tracked":
-        return TrackedStereoPerception()
-    if source == "stereo_tracked+fusion":
-        from ipm_eval.fusion.fusing import FusingPerception
-
-        return FusingPerception.from_scenario(TrackedStereoPerception(), scenario)
+        return FusingPerception.from_scenario(stereo[base](), scenario)
     if source == "lidar_benchmark":
         return LidarBenchmarkPerception()
     module_name, factory_name = parse_plugin(source)
@@ -287,7 +315,8 @@ def parse_plugin(source: str) -> tuple[str, str]:
     if len(parts) != 3 or parts[0] != "plugin" or not all(parts[1:]):
         raise PerceptionError(
             f"perception {source!r}: expected ground_truth, lidar_benchmark, stereo, "
-            "stereo+fusion, stereo_tracked, stereo_tracked+fusion or plugin:module:factory"
+            "stereo+fusion, stereo_given_pose, stereo_given_pose+fusion or "
+            "plugin:module:factory"
         )
     return parts[1], parts[2]
 

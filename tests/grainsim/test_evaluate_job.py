@@ -53,6 +53,7 @@ def test_fill_states_are_the_middles_of_equal_slices_of_the_unload() -> None:
         ({"lidar": "roof"}, "^lidar 'roof': unknown LiDAR"),
         ({"p": -1}, "^p -1: must be an integer in"),
         ({"resolution": (4, 720)}, "^resolution 4x720: "),
+        ({"ipm": "oracle"}, "^ipm 'oracle': unknown reference IPM; allowed: tracked, given_pose$"),
     ],
 )
 def test_bad_arguments_name_the_parameter_without_option_names(kwargs: dict, match: str) -> None:
@@ -75,6 +76,10 @@ def test_bad_arguments_name_the_parameter_without_option_names(kwargs: dict, mat
         (
             ["--lidar", "roof"],
             "grainsim: error: --lidar 'roof': unknown LiDAR (allowed: benchmark)",
+        ),
+        (
+            ["--ipm", "oracle"],
+            "grainsim: error: --ipm 'oracle': unknown reference IPM; allowed: tracked, given_pose",
         ),
     ],
 )
@@ -100,11 +105,21 @@ def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(
     assert not out.exists()
 
 
-def _row(condition: str, status: str, mae: float, coverage: float = 0.5) -> dict:
+def _row(
+    condition: str,
+    status: str,
+    mae: float,
+    coverage: float = 0.5,
+    reason: str = "ok",
+    pose_error: tuple[float, float] = (math.nan, math.nan),
+) -> dict:
     nan = math.nan
     return {
         "condition": condition,
         "status": status,
+        "reason": reason,
+        "rim_translation_error_m": pose_error[0],
+        "rim_yaw_error_deg": pose_error[1],
         "mae_m": mae,
         "coverage": coverage,
         "neighbourhood_mae_m": nan,
@@ -137,6 +152,29 @@ def test_summary_means_over_active_frames_and_counts_confidently_wrong() -> None
     assert s["ipm"]["confidently_wrong_rate"] == pytest.approx(0.25)
     assert s["lidar_benchmark"]["mae_m"] == pytest.approx(0.02)
     assert s["lidar_benchmark"]["measured_coverage"] == pytest.approx(0.7)
+    assert night["cart_lost_rate"] == 0.0
+    assert night["rim_translation_error_m"] is None
+    assert night["rim_yaw_error_deg"] is None
+    assert s["ipm_mode"] == "tracked"
+
+
+def test_summary_cart_lost_rate_and_pose_errors_over_frames_with_a_pose() -> None:
+    """Five dust frames: two tracked (errors 1 cm / 0.2° and 3 cm / 0.4°), two lost
+    (``cart_lost``, not_ready), one out of view; the lost frames count as not_ready."""
+    rows = [
+        _row("dust_auger_on", "active", 0.02, pose_error=(0.01, 0.2)),
+        _row("dust_auger_on", "not_ready", math.nan, 0.0, reason="cart_lost"),
+        _row("dust_auger_on", "active", 0.04, pose_error=(0.03, 0.4)),
+        _row("dust_auger_on", "not_ready", math.nan, 0.0, reason="out_of_view"),
+        _row("dust_auger_on", "not_ready", math.nan, 0.0, reason="cart_lost"),
+    ]
+    dust = summarise(rows, [], "tracked")["ipm"]["dust_auger_on"]
+    assert dust["cart_lost_rate"] == 2 / 5
+    assert dust["not_ready_rate"] == pytest.approx(3 / 5)
+    assert dust["rim_translation_error_m"] == pytest.approx(0.02)
+    assert dust["rim_yaw_error_deg"] == pytest.approx(0.3)
+    assert dust["mae_m"] == pytest.approx(0.03)
+    assert summarise(rows, [], "given_pose")["ipm_mode"] == "given_pose"
 
 
 def test_confidently_wrong_is_active_and_over_15_cm_beyond_float32_rounding() -> None:
@@ -181,12 +219,15 @@ def test_an_mae_of_three_steps_is_not_confidently_wrong_for_score_and_evaluate(
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     """The default scenario at 1280 × 720: two fill states × day (auger off), dust (auger
-    on, dusty air and lens) and night (auger on)."""
+    on, dusty air and lens) and night (auger on), the IPM handed the true cart pose (its
+    heights alone; tests/grainsim/test_evaluate_tracking.py runs the IPM that finds the
+    cart)."""
     out = tmp_path_factory.mktemp("evaluate") / "run"
     plan = make_plan(
         load_scenario("default"),
         states=2,
         conditions=["day_auger_off", "dust_auger_on", "night"],
+        ipm="given_pose",
     )
     assert (plan.camera.width_px, plan.camera.height_px) == (1280, 720)
     summary, _ = run_evaluation(plan, out)

@@ -556,3 +556,156 @@ def test_library_errors_name_the_parameter_and_the_command_its_option(dataset, t
         main(["score", "--dataset", str(nowhere), "--predictions", str(tmp_path)]) == EXIT_BAD_INPUT
     )
     assert capsys.readouterr().err == f"grainsim: error: --dataset {nowhere}: not a directory\n"
+
+
+# -- the cart pose a prediction may carry ---------------------------------------------------
+
+
+def _true_pose(frame: Any) -> np.ndarray:
+    return np.asarray(frame.meta["T_world_cart"], dtype=np.float64).reshape(4, 4)
+
+
+def _offset(x: float, y: float, yaw_deg: float) -> np.ndarray:
+    a = math.radians(yaw_deg)
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]
+    T[:2, 3] = (x, y)
+    return T
+
+
+def _pitch(deg: float) -> np.ndarray:
+    a = math.radians(deg)
+    T = np.eye(4)
+    T[[0, 0, 2, 2], [0, 2, 0, 2]] = (math.cos(a), math.sin(a), -math.sin(a), math.cos(a))
+    return T
+
+
+def write_posed(pred: Path, frame: Any, T_world_cart: Any, fmt: str = "npz") -> Path:
+    """The truth as an IPM file carrying ``T_world_cart`` (written as given: the ``.npz``
+    member ``T_world_cart``, the ``.json`` key ``"T_world_cart"``)."""
+    path = write_ipm(pred, frame, 0.0, fmt)
+    if fmt == "npz":
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+        np.savez(path, **arrays, T_world_cart=T_world_cart)
+    else:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        given = isinstance(T_world_cart, list | str)
+        doc["T_world_cart"] = T_world_cart if given else np.asarray(T_world_cart).tolist()
+        path.write_text(json.dumps(doc), encoding="utf-8")
+    return path
+
+
+def test_dataset_holds_each_frames_true_cart_pose(dataset, frames):
+    """The manifest's ``T_world_cart`` is the cart pose of the scenario's world at the
+    frame's time."""
+    from scenes import load_scenario
+
+    scenario = load_scenario(str(dataset.parent / "small.yaml"))
+    for frame in frames:
+        assert np.array_equal(_true_pose(frame), scenario.world_at(frame.t_s).T_world_cart)
+
+
+def test_a_pose_read_back_is_the_pose_written_in_npz_and_json(frames, tmp_path):
+    from grainsim.predictions import read_ipm_prediction
+
+    T = _true_pose(frames[0]) @ _offset(0.123456789, -0.987654321, 1.234567)
+    for fmt in ("npz", "json"):
+        pred = tmp_path / fmt
+        pred.mkdir()
+        write_posed(pred, frames[0], T, fmt)
+        prediction, _, problem = read_ipm_prediction(pred, frame_id(frames[0].index))
+        assert problem is None
+        assert prediction is not None
+        assert np.array_equal(prediction.T_world_cart, T), fmt
+        write_ipm(pred, frames[0], 0.0, fmt)  # no pose
+        prediction, _, _ = read_ipm_prediction(pred, frame_id(frames[0].index))
+        assert prediction is not None
+        assert prediction.T_world_cart is None
+
+
+def test_a_known_pose_offset_is_the_frames_pose_error(dataset, frames, tmp_path, capsys):
+    """Frame 0 (npz) 0.5 m and 3° off, frame 1 (json) the truth pitched 4° (no yaw),
+    frame 2 without a pose."""
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    write_posed(pred, frames[0], _true_pose(frames[0]) @ _offset(0.3, -0.4, -3.0), "npz")
+    write_posed(pred, frames[1], _true_pose(frames[1]) @ _pitch(4.0), "json")
+    write_ipm(pred, frames[2])
+    rc, doc, err = score(capsys, dataset, pred)
+    assert rc == 0
+    assert err == ""
+    rows = doc["frames"]
+    assert rows[0]["rim_translation_error_m"] == pytest.approx(0.5, abs=1e-9)
+    assert rows[0]["rim_yaw_error_deg"] == pytest.approx(3.0, abs=1e-9)
+    assert rows[1]["rim_translation_error_m"] == pytest.approx(0.0, abs=1e-9)
+    assert rows[1]["rim_yaw_error_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert rows[2]["rim_translation_error_m"] is None
+    assert rows[2]["rim_yaw_error_deg"] is None
+    pose = doc["overall"]["cart_pose"]
+    assert pose["frames"] == 2
+    assert pose["rim_translation_error_m"] == pytest.approx(0.25, abs=1e-9)
+    assert pose["rim_yaw_error_deg"] == pytest.approx(1.5, abs=1e-9)
+    with (pred / "scores.csv").open(encoding="utf-8", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert float(table[0]["rim_translation_error_m"]) == rows[0]["rim_translation_error_m"]
+    assert table[2]["rim_yaw_error_deg"] == ""
+
+
+def test_without_any_pose_the_pose_summary_is_empty(dataset, frames, tmp_path, capsys):
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    write_ipm(pred, frames[0])
+    _, doc, _ = score(capsys, dataset, pred)
+    assert doc["overall"]["cart_pose"] == {
+        "frames": 0,
+        "rim_translation_error_m": None,
+        "rim_yaw_error_deg": None,
+    }
+
+
+_REFLECTED = np.diag([1.0, -1.0, 1.0, 1.0])
+_SCALED = np.diag([1.0, 1.0, 1.0 + 1e-5, 1.0])
+_NAN = np.where(np.eye(4) > 0, np.nan, 0.0)
+_FAR = np.eye(4)
+_FAR[0, 3] = 1e151
+#: case → (format, pose as written, words of the reason).
+BAD_POSES: dict[str, tuple[str, Any, str]] = {
+    "npz_shape": ("npz", np.eye(4)[:3], "T_world_cart must have shape (4, 4), got (3, 4)"),
+    "npz_bool": ("npz", np.eye(4, dtype=bool), "T_world_cart must be a (4, 4) array of numbers"),
+    "npz_nan": ("npz", _NAN, "T_world_cart must be finite"),
+    "npz_reflection": ("npz", _REFLECTED, "determinant"),
+    "npz_scaled": ("npz", _SCALED, "not orthonormal"),
+    "npz_far": ("npz", _FAR, "translation must be within ±1e+150 m"),
+    "json_rows": ("json", [[1.0, 0.0, 0.0, 0.0]] * 3, "4 lists of 4 numbers"),
+    "json_text": ("json", "identity", "4 lists of 4 numbers"),
+    "json_bool": ("json", [[True, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "numbers"),
+    "json_scaled": ("json", _SCALED, "not orthonormal"),
+    "json_far": ("json", _FAR, "translation must be within ±1e+150 m"),
+    "json_bottom": ("json", np.eye(4) + np.eye(4, k=-3), "bottom row (0, 0, 0, 1)"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_POSES))
+def test_a_bad_pose_makes_the_frame_malformed(case, dataset, frames, tmp_path, capsys):
+    fmt, T, reason = BAD_POSES[case]
+    pred = tmp_path / "pred"
+    pred.mkdir()
+    for frame in frames[:2]:
+        write_posed(pred, frame, _true_pose(frame))
+    path = write_posed(pred, frames[2], T, fmt)
+    rc, doc, err = score(capsys, dataset, pred)
+    assert rc == 0
+    assert [r["prediction"] for r in doc["frames"]] == ["ok", "ok", "malformed"]
+    assert doc["frames"][2]["mae_m"] is None
+    (problem,) = doc["problems"]
+    assert (problem["file"], problem["kind"], problem["prediction"]) == (
+        path.name,
+        "malformed",
+        "ipm",
+    )
+    assert reason in problem["reason"], problem["reason"]
+    assert "T_world_cart" in problem["reason"]
+    assert f"{path.name}: malformed" in err
+    assert doc["overall"]["cart_pose"]["frames"] == 2
+    assert doc["overall"]["cart_pose"]["rim_translation_error_m"] == pytest.approx(0, abs=1e-9)

@@ -29,6 +29,7 @@ from ipm_eval.loop.closed_loop import ClosedLoop, TickRecord, run_loop
 from ipm_eval.loop.sense_ahead import SenseAhead
 from ipm_eval.perception.ipm_output import IPMOutput
 from ipm_eval.perception.sources import (
+    GivenPoseStereoPerception,
     GroundTruthPerception,
     PerceptionError,
     StereoPerception,
@@ -46,16 +47,17 @@ TIMING_KEYS = ("wall_s", "realtime_factor", "stage_wall_s")
 #: sha256 of ``series.csv`` and of ``metrics.json`` without :data:`TIMING_KEYS`
 #: (:func:`metrics_digest`) of ``grainsim loop examples/quick.yaml --perception P``. They
 #: pin the loop's output as it was when :class:`ClosedLoop` replaced the one-function loop
-#: (the same bytes before and after). When an output change is deliberate, regenerate them
-#: with ``.venv/bin/python tests/ipm_eval/test_closed_loop.py``.
+#: (the same bytes before and after); the stereo pin is of the IPM handed the true pose, as
+#: the tracker needs more than the example's 320 × 180 pixels. When an output change is
+#: deliberate, regenerate them with ``.venv/bin/python tests/ipm_eval/test_closed_loop.py``.
 PINNED_DIGESTS = {
     "ground_truth": (
         "a946635e2d721f559e4af3151b6965a8945d20376f96497cc395bd9f09df553f",
         "333f1701bc42fd27435012e7de411f56bb3e9062afca11b84e17338b8cc3ded3",
     ),
-    "stereo+fusion": (
-        "e37bf05c1264c44ddacbf9edc98d39ffe660e2133f389ae7b6dbff0f5c1762f2",
-        "8c8684507199cffb3405b3ac2f8b2407760c2f74adbfeb41ec51b97349d2fab5",
+    "stereo_given_pose+fusion": (
+        "a1c4459b1bfc7830e263e1fb94560a8c9d54630adb61d6017d166b063b3d6d59",
+        "e7c0a3912e6ae5b2a879f3c0b90a5be51eee0dd294c9ef232357b6b5b1d0756b",
     ),
 }
 
@@ -275,6 +277,10 @@ def test_stereo_fusion_is_the_stereo_ipm_in_a_fusing_perception() -> None:
     assert isinstance(perception, FusingPerception)
     assert isinstance(perception.inner, StereoPerception)
     assert perception.sensors == ("stereo",)
+    given = make_perception("stereo_given_pose+fusion", s)
+    assert isinstance(given, FusingPerception)
+    assert isinstance(given.inner, GivenPoseStereoPerception)
+    assert given.sensors == ("stereo", "true_cart_pose")
     assert perception.name == "stereo+fusion"
     assert isinstance(perception, EstimatingPerception)
     assert not isinstance(make_perception("stereo", s), EstimatingPerception)

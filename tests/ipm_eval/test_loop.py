@@ -96,8 +96,9 @@ def test_runs_are_deterministic(tmp_path: Path) -> None:
 def test_stereo_windows_give_the_full_frames_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """stereo+fusion forming only the IPM's window of each image and forming every pixel
-    run the same loop: every series value and the final profiles are equal."""
+    """stereo_given_pose+fusion (the IPM that reads a window) forming only the IPM's window
+    of each image and forming every pixel run the same loop: every series value and the
+    final profiles are equal."""
     from sensors.capture import StereoCapturer
 
     path = tmp_path / "window.yaml"
@@ -115,11 +116,11 @@ def test_stereo_windows_give_the_full_frames_run(
         return out
 
     monkeypatch.setattr(StereoCapturer, "capture", recording)
-    windowed = run_loop(s, "stereo+fusion")
+    windowed = run_loop(s, "stereo_given_pose+fusion")
     assert len(formed) >= 7  # 7 ticks, and guesses of the next one that were dropped
     assert all(w is not None for w in formed)
     formed.clear()
-    full = run_loop(s, "stereo+fusion", full_frames=True)
+    full = run_loop(s, "stereo_given_pose+fusion", full_frames=True)
     assert len(formed) >= 7
     assert all(w is None for w in formed)
     assert set(windowed.series["status"]) == {"active"}

@@ -87,9 +87,10 @@ def test_reset_and_time_are_checked(frame) -> None:
         ipm.analyse(left, right, rig, np.full((4, 4), np.nan), world.cart, 2.0)
 
 
-def test_the_tracked_source_never_reads_the_true_pose(frame) -> None:
-    """The ``stereo_tracked`` source answers the same with the frame's true cart pose
-    replaced by garbage: it reads only the hint."""
+def test_the_stereo_source_never_reads_the_true_pose(frame) -> None:
+    """The ``stereo`` source answers the same whatever privileged pose the frame carries
+    (the true one, garbage or none): it reads only the hint; it does not ask for the
+    pose, and only the ``*_given_pose`` sources do."""
     import scenes
     from ipm_eval.perception.sources import PerceptionFrame, make_perception
     from ipm_eval.perception.stereo_ipm import StreamState
@@ -99,18 +100,41 @@ def test_the_tracked_source_never_reads_the_true_pose(frame) -> None:
     cap = StereoCapture(rig=rig, left=left, right=right, exposure_s=(0.004, 0.004))
     stream = StreamState(world.boot_world_m, world.exit_velocity_cart_mps, False)
     hint = world.T_world_cart @ _offset(0.5, -0.3, 4.0)
+    scenario = scenes.load_scenario("default")
     answers = []
-    for told in (world.T_world_cart, np.full((4, 4), np.nan)):
-        source = make_perception("stereo_tracked", scenes.load_scenario("default"))
+    for told in (world.T_world_cart, np.full((4, 4), np.nan), None):
+        source = make_perception("stereo", scenario)
+        assert "true_cart_pose" not in source.sensors
         frame_in = PerceptionFrame(
-            t_s=1.0, cart=world.cart, T_world_cart=told, stream=stream, stereo=cap,
-            hint_T_world_cart=hint,
+            t_s=1.0, cart=world.cart, stream=stream, stereo=cap, hint_T_world_cart=hint,
+            privileged_T_world_cart=told,
         )  # fmt: skip
         answers.append(source.observe(frame_in))
     assert answers[0].status == "active"
-    np.testing.assert_array_equal(answers[0].heights_m, answers[1].heights_m)
-    no_hint = PerceptionFrame(
-        t_s=1.0, cart=world.cart, T_world_cart=hint, stream=stream, stereo=cap
-    )
+    for other in answers[1:]:
+        np.testing.assert_array_equal(answers[0].heights_m, other.heights_m)
+    assert "true_cart_pose" in make_perception("stereo_given_pose", scenario).sensors
+    no_hint = PerceptionFrame(t_s=1.0, cart=world.cart, stream=stream, stereo=cap)
     with pytest.raises(ValueError, match="hint_T_world_cart"):
-        make_perception("stereo_tracked", scenes.load_scenario("default")).observe(no_hint)
+        make_perception("stereo", scenario).observe(no_hint)
+    with pytest.raises(ValueError, match="privileged_T_world_cart"):
+        make_perception("stereo_given_pose", scenario).observe(no_hint)
+
+
+def test_grain_heaped_to_the_rim_does_not_pull_the_rim_onto_it() -> None:
+    """The default unload at 150 s: grain stands at rim height in a ridge inside the near
+    wall and outnumbers the wall top's points. From the true pose and from a hint 1 m and
+    10° off the rim is still acquired within 2 cm and 0.5° (a fit led by the points from
+    the start is dragged onto the ridge and fails)."""
+    import scenes
+    from tests.ipm_eval.test_stereo_ipm import _formed
+
+    scenario = scenes.load_scenario("default")
+    world, rig, left, right = _formed(scenario.world_at(150.0), scenario.camera("ipm"))
+    for hint_offset in (np.eye(4), _offset(1.0, 0.0, 10.0)):
+        hint = world.T_world_cart @ hint_offset
+        tracked = TrackingStereoIPM().analyse(left, right, rig, hint, world.cart, 0.0)
+        assert tracked.T_world_cart is not None, tracked.track
+        moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
+        assert moved < 0.02
+        assert yaw < 0.5
