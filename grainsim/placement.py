@@ -64,9 +64,11 @@ SURFACE_LABELS = (Label.GRAIN, Label.CART)
 #: MAE at which the accuracy factor of the score halves, m (the IPM's 5 cm output step,
 #: seed section 5.2.1: an error of one step is as bad as seeing half the cells).
 MAE_SCALE_M = 0.05
-#: Score factor when no frame shows both rims (chosen: the IPM here takes the cart pose
-#: from the vehicle state, so missing rims cost robustness of cart tracking — seed 3.3.4 —
-#: rather than the measurement itself: they halve the score instead of zeroing it).
+#: Score factor when no frame shows both rims (chosen: rims are what cart tracking and edge
+#: detection lock on to, seed 3.3.4; the tracking IPM's frames that lost the cart already
+#: cost their share through the not_ready rate, and one rim may still be enough for it, so
+#: seeing one rim only halves the score instead of zeroing it; with the given_pose IPM this
+#: factor is the only price of missing rims).
 RIM_FLOOR = 0.5
 
 
@@ -306,7 +308,9 @@ def placement_score(
       the fill controller needs the profile across the whole cart (the seed's case for
       the auger is lateral coverage), so a view of one half only scores 0 however much of
       that half it sees, and balanced views beat lopsided ones of the same total.
-    - ``1 − r_not_ready``: a ``not_ready`` frame gives the controller nothing.
+    - ``1 − r_not_ready``: a ``not_ready`` frame gives the controller nothing. With the
+      tracking IPM a frame whose rim was not found (reason ``cart_lost``) is a
+      ``not_ready`` frame, so the cart_lost rate enters here and nowhere else.
     - ``R``, the share of frames with both long rims visible: rims are what cart tracking
       and edge detection lock on to (seed 3.3.4); without them the score halves.
     - the accuracy factor: the reference IPM's MAE over its active frames; one 5 cm output

@@ -2,8 +2,8 @@
 camera on the auger tube and the combine body, scored over a scenario's fill states and
 lighting conditions (seed section 3.3.4, made quantitative).
 
-The command line of :mod:`grainsim.placement_study` (the candidates, the measures and the
-files written are described there; the ``--mounts`` file in
+The command line of :mod:`grainsim.placement_study` (the candidates, the measures, the
+reference IPMs of ``--ipm`` and the files written are described there; the ``--mounts`` file in
 :mod:`grainsim.placement_spec`). The library's names are importable from here too.
 """
 
@@ -16,7 +16,7 @@ from typing import Any
 
 from grainsim.cli_args import add_executor_arguments
 from grainsim.errors import UsageError, shown
-from grainsim.evaluation import CONDITIONS, DEFAULT_STATES
+from grainsim.evaluation import CONDITIONS, DEFAULT_IPM, DEFAULT_STATES, IPM_MODES
 from grainsim.placement_spec import load_mounts
 from grainsim.placement_study import (
     DEFAULT_CONDITIONS,
@@ -70,6 +70,7 @@ _OPTIONS = {
     "conditions": "--conditions",
     "camera": "--camera",
     "resolution": "--resolution",
+    "ipm": "--ipm",
     "ray": "--ray",
     "workers": "--workers",
 }
@@ -95,6 +96,7 @@ def _cmd(args: argparse.Namespace) -> int:
             conditions=None if args.conditions is None else args.conditions.split(","),
             camera=args.camera,
             resolution=resolution(args.resolution),
+            ipm=args.ipm,
         )
         if args.ray is not None:
             from grainsim.parallel import import_ray
@@ -116,6 +118,7 @@ def _cmd(args: argparse.Namespace) -> int:
             "auger",
             "MAE cm",
             "not ready",
+            "cart lost",
         ),
         [
             (
@@ -129,10 +132,12 @@ def _cmd(args: argparse.Namespace) -> int:
                 share_text(r.row["auger_occlusion"]),
                 "-" if not math.isfinite(r.row["ipm_mae_m"]) else f"{100 * r.row['ipm_mae_m']:.2f}",
                 share_text(r.row["not_ready_rate"]),
+                share_text(r.row["cart_lost_rate"]),
             )
             for r in ranked[: args.top]
         ],
     )
+    report.info(f"reference IPM: {summary['ipm_mode']}")
     for key in ("auger_beats_combine_body", "mid_tube_beats_boot"):
         value = summary[key]
         report.info(f"{key}: {'n/a' if value is None else str(value).lower()}")
@@ -159,6 +164,14 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--camera", default=None, help="stereo camera (default: the first one)")
     p.add_argument("--resolution", default=None, help="WIDTHxHEIGHT (default: the camera's)")
+    p.add_argument(
+        "--ipm",
+        default=DEFAULT_IPM,
+        help=(
+            f"reference IPM: {IPM_MODES[0]} (default; finds the cart from the GNSS hint, as "
+            f"in the field) or {IPM_MODES[1]} (handed the true cart pose, privileged)"
+        ),
+    )
     add_executor_arguments(p)
     p.add_argument("--top", type=int, default=10, help="rows of the final table (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

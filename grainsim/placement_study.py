@@ -7,11 +7,36 @@ Each candidate replaces the mount of the scenario's stereo camera (its field of 
 baseline and imaging stay). Every (candidate, fill state, condition) is one stereo frame:
 the renderer's depth and labels give what the left camera sees of the cart
 (:mod:`grainsim.placement`: cell coverage, near/far halves, rims, auger occlusion) and the
-reference IPM (:class:`ipm_eval.StereoIPM`) is scored against the true heights. Fill
-states and conditions are those of ``evaluate-frames``
-(:func:`grainsim.evaluation.fill_state_times`, :data:`grainsim.evaluation.CONDITIONS`);
-a frame's noise stream depends on its fill state and condition only, so all candidates
-see the same noise draws (common random numbers make the comparison fairer).
+reference IPM is scored against the true heights. Fill states and conditions are those of
+``evaluate-frames`` (:func:`grainsim.evaluation.fill_state_times`,
+:data:`grainsim.evaluation.CONDITIONS`); a frame's noise stream depends on its fill state
+and condition only, so all candidates see the same noise draws (common random numbers
+make the comparison fairer).
+
+Which reference IPM scores the candidates (``ipm``, ``--ipm``, one of
+:data:`grainsim.evaluation.IPM_MODES`, as for ``evaluate-frames``):
+
+``tracked`` (the default)
+    :class:`ipm_eval.perception.tracking_ipm.TrackingStereoIPM`, which finds the cart's rim
+    in the candidate's own images from the GNSS cart hint
+    (:func:`grainsim.evaluation.gnss_hint`). Every frame gets a fresh tracker that acquires
+    from its hint. The hint of a (fill state, condition) is drawn once, with the index its
+    frame has in ``evaluate-frames`` (state × conditions + condition), and every candidate
+    gets that same hint: the GNSS error is a common random number too. A frame whose rim
+    is not found is ``not_ready`` with reason ``cart_lost``; this is how a mount that sees
+    one rim only (next to the boot, seed Fig. 3.37: "the camera can only see the farther
+    edge of the grain cart") pays for it in the IPM's own output.
+``given_pose``
+    :class:`ipm_eval.perception.stereo_ipm.StereoIPM` handed the cart's true pose
+    (privileged): the heights alone are measured.
+
+Per candidate, ``cart_lost_rate`` is the share of its frames with reason ``cart_lost`` (0
+with ``given_pose``), and ``rim_translation_error_m`` / ``rim_yaw_error_deg`` the mean
+error of the tracked cart pose against the truth over its frames with a pose
+(:func:`grainsim.evaluation.track_figures`; NaN, an empty CSV cell and null in JSON,
+without one and with ``given_pose``). A ``cart_lost`` frame is a ``not_ready`` frame, so
+it enters the score through the not_ready rate as every other ``not_ready`` frame does
+(:func:`grainsim.placement.placement_score`); the score has no separate term for it.
 
 Candidates (:func:`grainsim.placement_spec.load_mounts`: ``--mounts SPEC``, a YAML file
 with any of these sections, their union):
@@ -59,17 +84,21 @@ from typing import Any
 import numpy as np
 
 from grainsim.evaluation import (
+    DEFAULT_IPM,
     DEFAULT_STATES,
     Condition,
     check_conditions,
+    check_ipm,
     check_states,
     condition_camera,
     condition_world,
     fill_state_times,
+    gnss_hint,
     stereo_camera,
 )
 from grainsim.placement_spec import Placement, check_placements, default_placements
 from ipm_eval.metrics.records import csv_cell, json_ready
+from ipm_eval.metrics.tracking import CART_LOST_REASON
 from scenes import Scenario
 from scenes.world import CameraSpec, Timeline, WorldState
 
@@ -95,6 +124,7 @@ class PlacementPlan:
     placements: tuple[Placement, ...]
     times_s: tuple[float, ...]
     conditions: tuple[Condition, ...]
+    ipm: str = DEFAULT_IPM
 
     @property
     def frames(self) -> int:
@@ -109,10 +139,14 @@ def make_plan(
     conditions: Sequence[str] | None = None,
     camera: str | None = None,
     resolution: tuple[int, int] | None = None,
+    ipm: str = DEFAULT_IPM,
 ) -> PlacementPlan:
     """Check the arguments against the scenario; raise
-    :class:`grainsim.errors.InputError` naming the bad one."""
+    :class:`grainsim.errors.InputError` naming the bad one. ``ipm``: the reference IPM
+    that scores the candidates, one of :data:`grainsim.evaluation.IPM_MODES` (module
+    docstring)."""
     check_states(states)
+    check_ipm(ipm)
     chosen_conditions = check_conditions(conditions, DEFAULT_CONDITIONS)
     spec = stereo_camera(scenario, camera, resolution)
     chosen = default_placements() if placements is None else list(placements)
@@ -123,6 +157,7 @@ def make_plan(
         tuple(chosen),
         fill_state_times(scenario, states),
         chosen_conditions,
+        ipm,
     )
 
 
@@ -131,7 +166,12 @@ def make_plan(
 
 @dataclass(frozen=True)
 class FrameTask:
-    """One stereo frame of a study: a candidate's camera on a conditioned world."""
+    """One stereo frame of a study: a candidate's camera on a conditioned world.
+
+    ipm: the reference IPM (:data:`grainsim.evaluation.IPM_MODES`). hint_T_world_cart:
+    (4, 4) float64 GNSS cart hint of the frame's (fill state, condition), world frame, m,
+    for ``tracked``; None for ``given_pose``.
+    """
 
     placement: int
     state: int
@@ -143,6 +183,8 @@ class FrameTask:
     seed: int
     base_dir: str | None
     keep_image: bool
+    ipm: str = DEFAULT_IPM
+    hint_T_world_cart: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,8 +193,11 @@ class FrameResult:
 
     cells: (32, 18) bool seen cells. rim_near, rim_far: seen rim shares. auger_occlusion:
     share, NaN when no opening is in view. status, reason: the IPM's. mae_m: its MAE over
-    the cells it reported, m (NaN when none). thumbnail: (H/2, W/2, 3) uint8 left image or
-    None; T_world_left: (4, 4) float64 left camera pose.
+    the cells it reported, m (NaN when none). track_state, rim_translation_error_m,
+    rim_yaw_error_deg: the tracker's state after the frame and the error of its cart pose
+    (:func:`grainsim.evaluation.track_figures`: "" and NaN when the tracker was not asked
+    or, for the errors, found no pose). thumbnail: (H/2, W/2, 3) uint8 left image or None;
+    T_world_left: (4, 4) float64 left camera pose.
     """
 
     placement: int
@@ -165,6 +210,9 @@ class FrameResult:
     status: str
     reason: str
     mae_m: float
+    track_state: str
+    rim_translation_error_m: float
+    rim_yaw_error_deg: float
     thumbnail: np.ndarray | None
     T_world_left: np.ndarray
 
@@ -199,12 +247,24 @@ def measure_placement(task: PlacementTask) -> list[FrameResult]:
 
 
 def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> FrameResult:
-    """Render ``task``'s frame with depth and labels, measure what it sees and run the IPM.
-    ``capturers``: this candidate's stereo capturers by condition, reused and filled in."""
+    """Render ``task``'s frame with depth and labels, measure what it sees and run the IPM
+    of ``task.ipm``: for ``tracked`` a fresh
+    :class:`~ipm_eval.perception.tracking_ipm.TrackingStereoIPM` from the frame's GNSS
+    hint, for ``given_pose`` :class:`~ipm_eval.perception.stereo_ipm.StereoIPM` with the
+    true cart pose. ``capturers``: this candidate's stereo capturers by condition, reused
+    and filled in."""
+    from grainsim.evaluation import track_figures
     from grainsim.placement import measure_visibility
     from ipm_eval.metrics.errors import heightmap_errors
+    from ipm_eval.perception.rim_tracker import TrackResult
     from ipm_eval.perception.stereo_ipm import StereoIPM, StreamState
+    from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
     from sensors.capture import StereoCapturer, frame_rng
+
+    check_ipm(task.ipm)
+    hint = task.hint_T_world_cart
+    if task.ipm == "tracked" and hint is None:
+        raise ValueError("hint_T_world_cart must be a (4, 4) cart pose when ipm is 'tracked'")
 
     capturers = {} if capturers is None else capturers
     capturer = capturers.get(task.condition)
@@ -223,9 +283,17 @@ def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> F
     opening = StereoIPM.opening_mask(cap.rig, T_cart_left, w.cart)
     vis = measure_visibility(w, cap.rig.left, cap.depth_left_m, cap.labels_left, opening)
     stream = StreamState(w.boot_world_m, w.exit_velocity_cart_mps, w.auger_on)
-    res = StereoIPM().analyse(
-        cap.left, cap.right, cap.rig, w.T_world_cart, w.cart, w.t_s, stream=stream
-    )
+    track: TrackResult | None = None
+    if hint is not None and task.ipm == "tracked":
+        tracked = TrackingStereoIPM().analyse(
+            cap.left, cap.right, cap.rig, hint, w.cart, w.t_s, stream=stream
+        )
+        res, track = tracked.result, tracked.track
+    else:
+        res = StereoIPM().analyse(
+            cap.left, cap.right, cap.rig, w.T_world_cart, w.cart, w.t_s, stream=stream
+        )
+    pose = track_figures(track, np.linalg.inv(cap.rig.left.T_world_cam) @ w.T_world_cart)
     mae = heightmap_errors(res.output.heights_m, task.truth_m).mae_m
     k = THUMB_DOWNSCALE
     return FrameResult(
@@ -239,6 +307,9 @@ def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> F
         status=res.output.status,
         reason=res.reason,
         mae_m=float(mae),
+        track_state=pose["track_state"],
+        rim_translation_error_m=float(pose["rim_translation_error_m"]),
+        rim_yaw_error_deg=float(pose["rim_yaw_error_deg"]),
         thumbnail=np.ascontiguousarray(cap.left[::k, ::k]) if task.keep_image else None,
         T_world_left=np.asarray(cap.rig.left.T_world_cam, dtype=np.float64),
     )
@@ -246,25 +317,34 @@ def measure_frame(task: FrameTask, capturers: dict[str, Any] | None = None) -> F
 
 def frame_tasks(plan: PlacementPlan) -> Iterator[FrameTask]:
     """The plan's frames, candidate by candidate, then fill state, then condition. The
-    conditioned worlds are made once here (the fill model runs in this process)."""
+    conditioned worlds, and with ``tracked`` their GNSS hints
+    (:func:`grainsim.evaluation.gnss_hint` at index state × conditions + condition, the
+    frame's index in ``evaluate-frames``), are made once here (the fill model runs in this
+    process), so every candidate gets the same world and hint at a (fill state,
+    condition)."""
     from ipm_eval.perception.ipm_output import IPMOutput
 
     s = plan.scenario
     base = str(Path(s.source).parent) if s.source else None
     timeline = Timeline(s)
     nominal_flow = max(s.unload.flow_m3s(t) for t in np.linspace(0.0, s.duration_s, 65))
-    worlds: list[list[tuple[WorldState, np.ndarray]]] = []
-    for t_s in plan.times_s:
+    n_cond = len(plan.conditions)
+    worlds: list[list[tuple[WorldState, np.ndarray, np.ndarray | None]]] = []
+    for k, t_s in enumerate(plan.times_s):
         world = timeline.world_at(t_s)
         truth = IPMOutput.from_heightmap(world.grain, world.cart, "active", t_s).heights_m
         flow = world.flow_m3s if world.flow_m3s > 0.0 else nominal_flow
-        worlds.append([(condition_world(world, c, flow), truth) for c in plan.conditions])
-    n_cond = len(plan.conditions)
+        row = []
+        for c, condition in enumerate(plan.conditions):
+            cw = condition_world(world, condition, flow)
+            hint = gnss_hint(s, cw, k * n_cond + c) if plan.ipm == "tracked" else None
+            row.append((cw, truth, hint))
+        worlds.append(row)
     for p, placement in enumerate(plan.placements):
         spec = dataclasses.replace(plan.camera, mount=placement.mount)
         for k in range(len(plan.times_s)):
             for c, condition in enumerate(plan.conditions):
-                world, truth = worlds[k][c]
+                world, truth, hint = worlds[k][c]
                 yield FrameTask(
                     placement=p,
                     state=k,
@@ -276,6 +356,8 @@ def frame_tasks(plan: PlacementPlan) -> Iterator[FrameTask]:
                     seed=s.seed,
                     base_dir=base,
                     keep_image=k == 0 and c == 0,
+                    ipm=plan.ipm,
+                    hint_T_world_cart=hint,
                 )
 
 
@@ -302,8 +384,11 @@ def _nanmean(values: Sequence[float]) -> float:
 
 def aggregate(placement: Placement, frames: Sequence[FrameResult]) -> PlacementResult:
     """The candidate's row: means over its frames of coverage (all / near / far halves of
-    the IPM grid), rims, auger occlusion; the IPM's MAE over its active frames and its
-    not_ready rate; :func:`grainsim.placement.placement_score`."""
+    the IPM grid), rims, auger occlusion; the IPM's MAE over its active frames, its
+    not_ready rate (``cart_lost`` frames included) and its ``cart_lost`` rate; the mean rim
+    pose errors over its frames with a tracked pose (NaN without one);
+    :func:`grainsim.placement.placement_score`, into which ``cart_lost`` frames enter
+    through the not_ready rate (module docstring)."""
     from grainsim.placement import RIM_VISIBLE_SHARE, coverage_halves, placement_score
 
     halves = np.array([coverage_halves(f.cells) for f in frames])
@@ -316,6 +401,7 @@ def aggregate(placement: Placement, frames: Sequence[FrameResult]) -> PlacementR
     active = [f for f in frames if f.status == "active"]
     not_ready = 1.0 - len(active) / len(frames)
     mae = _nanmean([f.mae_m for f in active])
+    cart_lost = sum(f.reason == CART_LOST_REASON for f in frames) / len(frames)
     m = placement.mount
     row: dict[str, Any] = {
         "rank": 0,
@@ -344,6 +430,9 @@ def aggregate(placement: Placement, frames: Sequence[FrameResult]) -> PlacementR
                 Counter(f.reason for f in frames if f.status != "active").items()
             )
         ),
+        "cart_lost_rate": cart_lost,
+        "rim_translation_error_m": _nanmean([f.rim_translation_error_m for f in frames]),
+        "rim_yaw_error_deg": _nanmean([f.rim_yaw_error_deg for f in frames]),
         "score": placement_score(near, far, both, not_ready, mae),
     }
     first = next((f for f in frames if f.thumbnail is not None), frames[0])
@@ -374,6 +463,9 @@ def _entry(res: PlacementResult | None) -> dict[str, Any] | None:
         "both_rims_visible": r["both_rims_visible"],
         "ipm_mae_m": r["ipm_mae_m"],
         "not_ready_rate": r["not_ready_rate"],
+        "cart_lost_rate": r["cart_lost_rate"],
+        "rim_translation_error_m": r["rim_translation_error_m"],
+        "rim_yaw_error_deg": r["rim_yaw_error_deg"],
     }
 
 
@@ -382,7 +474,8 @@ def _best(results: Sequence[PlacementResult]) -> PlacementResult | None:
 
 
 def summarise(plan: PlacementPlan, ranked: Sequence[PlacementResult]) -> dict[str, Any]:
-    """``summary.json``: the study, the top candidates, and the seed's two conclusions
+    """``summary.json``: the study (``ipm_mode``: the reference IPM that scored it), the top
+    candidates, and the seed's two conclusions
     (section 3.3.4) tested on the scores — ``auger_beats_combine_body``: the best auger
     candidate scores higher than the best combine-body candidate; ``mid_tube_beats_boot``:
     the best candidate with along_tube in :data:`MID_TUBE` scores higher than the best
@@ -406,6 +499,7 @@ def summarise(plan: PlacementPlan, ranked: Sequence[PlacementResult]) -> dict[st
     best_mid, best_boot = _best(mid), _best(boot)
     return {
         "scenario": plan.scenario.name,
+        "ipm_mode": plan.ipm,
         "camera": plan.camera.name,
         "resolution_px": [plan.camera.width_px, plan.camera.height_px],
         "fill_states_s": list(plan.times_s),
@@ -415,7 +509,8 @@ def summarise(plan: PlacementPlan, ranked: Sequence[PlacementResult]) -> dict[st
         "score_formula": (
             "sqrt(coverage_near * coverage_far) * (1 - not_ready_rate) * "
             f"({measures.RIM_FLOOR:g} + {1 - measures.RIM_FLOOR:g} * both_rims_visible) / "
-            f"(1 + ipm_mae_m / {measures.MAE_SCALE_M:g} m); 0 without an active frame"
+            f"(1 + ipm_mae_m / {measures.MAE_SCALE_M:g} m); 0 without an active frame; "
+            "not_ready_rate includes the cart_lost frames"
         ),
         "top": [_entry(r) for r in ranked[:5]],
         "auger_beats_combine_body": beats(best_auger, best_combine),
@@ -502,7 +597,7 @@ def _figure(path: Path, res: PlacementResult) -> None:
         f"#{r['rank']} {r['mount']}: score {r['score']:.3f}, coverage {r['coverage']:.0%} "
         f"(near {r['coverage_near']:.0%}, far {r['coverage_far']:.0%}), both rims "
         f"{r['both_rims_visible']:.0%}, auger {share_text(r['auger_occlusion'])}, IPM MAE {mae}, "
-        f"not ready {r['not_ready_rate']:.0%}",
+        f"not ready {r['not_ready_rate']:.0%} (cart lost {r['cart_lost_rate']:.0%})",
         fontsize=9,
     )
     fig.savefig(path, dpi=80, metadata={"Software": None})

@@ -38,8 +38,8 @@ with x.
    depth noise growing with the square of the depth Z) and by Huber's weight, with gates
    shrinking over :data:`GATES_M` (track starts at :data:`TRACK_FIRST_GATE`). Points more
    than :data:`MAX_INSIDE_M` inside the interior never enter (grain at rim height). With
-   the image the stages run on the rim's edges alone first, and the points join from
-   stage :data:`EDGE_LED_POINTS_FROM_STAGE`: once grain is heaped to the rim, points at rim
+   the image the stages before :data:`EDGE_LED_POINTS_FROM_STAGE` run on the rim's edges
+   alone, and the points join from it: once grain is heaped to the rim, points at rim
    height inside the walls outnumber the wall tops' and would drag a wide-gated fit onto
    the grain, while the edges of the wall tops against the ground stay where they are.
 
@@ -156,8 +156,8 @@ MAX_GATE_M = 0.3
 #: 0.3–0.7 m inside the near wall outnumbers the wall top's points ten to one (measured on
 #: scenario A at 38–45 s); 0.15 m holds the coarse search's ~0.1 m error of a wall top.
 MAX_INSIDE_M = 0.15
-#: With the image, the stages run on the rim's edges alone first, and the points join
-#: from this stage (chosen: its 0.12 m gates keep grain that the coarse pose put on a wall
+#: With the image, the stages before this one run on the rim's edges alone, and the points
+#: join from it (chosen: its 0.12 m gates keep grain that the coarse pose put on a wall
 #: top out, while the points still fix the rim plane's height, pitch and roll).
 EDGE_LED_POINTS_FROM_STAGE = 2
 #: Gauss-Newton iterations per stage and the step that ends a stage, m or rad (chosen:
@@ -190,9 +190,13 @@ MAX_YAW_RATE_DEG_S = 30.0
 #: frames' translation error of ~1 cm, 5× their 0.2° yaw error).
 JUMP_SLACK_M = 0.05
 JUMP_SLACK_DEG = 1.0
-#: Margin of :func:`rim_region_cart` beyond the wall tops when tracking, m (chosen: the
-#: widest gate plus a jump-limit move at 10 Hz).
-TRACK_REGION_MARGIN_M = 0.6
+#: Margin of :func:`rim_region_cart` beyond the wall tops when tracking, m. Chosen: the
+#: points join the edge-led fit at the 0.12 m gate of stage
+#: :data:`EDGE_LED_POINTS_FROM_STAGE`, plus 3 cm of the cart's move between two frames
+#: (Machine Sync holds it within a few tenths of a m/s). A larger move leaves the region's
+#: rim without points on one side and the edges carry the fit; every 0.1 m more is ~10 %
+#: more SGBM window at 1280 × 720.
+TRACK_REGION_MARGIN_M = 0.15
 #: Candidates of the coarse search refined when acquiring with the image, and how far apart
 #: they must be, m or deg. Chosen: the ring slid along the cart onto the spout or the grain
 #: can outscore the true pose on the coarse raster (with a full cart the true pose ranked
@@ -548,10 +552,9 @@ def _fit_from(
     if edge_term is None:
         E, iterations = _refine(q, sigma, cart, first)
     else:
-        E, led = _refine(q[:0], sigma[:0], cart, first, edge_term)
-        E, iterations = _refine(
-            q, sigma, cart, max(first, EDGE_LED_POINTS_FROM_STAGE), edge_term, E
-        )
+        joined = max(first, EDGE_LED_POINTS_FROM_STAGE)
+        E, led = _refine(q[:0], sigma[:0], cart, first, edge_term, stop_stage=joined)
+        E, iterations = _refine(q, sigma, cart, joined, edge_term, E)
         iterations += led
     last = len(GATES_M) - 1
     _, _, counts, sum_wr2, sum_w = _accumulate(
@@ -825,18 +828,20 @@ def _refine(
     first_stage: int,
     edges: _EdgeTerm | None = None,
     start: np.ndarray | None = None,
+    stop_stage: int = len(GATES_M),
 ) -> tuple[np.ndarray, int]:
     """Robust Gauss-Newton: the (4, 4) offset E of the pose (the fit being ``T @ E``) that
     brings the points ``q0`` (cart frame of T) onto the wall tops and, with ``edges``, the
     rim's edges onto those found in the image, and the iterations run. The stages before
     the last fit the wall tops' centre lines (one minimum, within a few cm of the strips);
     the last fits the strips themselves. Each stage searches the edges within its range of
-    ``rim_edges.SEARCH_RANGES_PX``."""
+    ``rim_edges.SEARCH_RANGES_PX``. start: the offset to start from (default identity);
+    stop_stage: the stages run are ``first_stage`` to ``stop_stage − 1``."""
     geometry = _geometry(cart)
     E = np.eye(4) if start is None else start
     iterations = 0
     last = len(GATES_M) - 1
-    for stage in range(first_stage, len(GATES_M)):
+    for stage in range(first_stage, stop_stage):
         for _ in range(ITERATIONS_PER_STAGE):
             H, g, counts, _, _ = _accumulate(
                 q0,

@@ -43,6 +43,9 @@ REQUIRED_COLUMNS = (
     "auger_occlusion",
     "ipm_mae_m",
     "not_ready_rate",
+    "cart_lost_rate",
+    "rim_translation_error_m",
+    "rim_yaw_error_deg",
     "score",
 )
 
@@ -160,6 +163,7 @@ def test_bad_spec_exits_2_with_one_line_naming_file_key_and_value(
         (["--camera", "chase"], "not a stereo camera"),
         (["--camera", "nope"], "nope"),
         (["--mounts", "missing.yaml"], "missing.yaml"),
+        (["--ipm", "truth"], "--ipm 'truth'"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line_and_create_nothing(
@@ -301,6 +305,8 @@ def _view(world: WorldState, pitch_deg: float, mount: MountSpec | None = None) -
     cap = StereoCapturer(spec).capture(world, frame_rng(0, 0), truth=("depth", "labels"))
     T_cart_left = np.linalg.inv(world.T_world_cart) @ cap.rig.left.T_world_cam
     opening = StereoIPM.opening_mask(cap.rig, T_cart_left, world.cart)
+    assert cap.depth_left_m is not None
+    assert cap.labels_left is not None
     return measure_visibility(world, cap.rig.left, cap.depth_left_m, cap.labels_left, opening)
 
 
@@ -410,6 +416,12 @@ def test_small_study_ranks_by_score_and_writes_the_same_bytes_twice(tmp_path: Pa
         "cab roof",
     }
     for r in rows:
+        # The tracking IPM (the default): a cart_lost frame is one of the not_ready ones.
+        reasons = dict(item.split(":") for item in r["not_ready_reasons"].split())
+        lost = int(reasons.get("cart_lost", 0))
+        assert float(r["cart_lost_rate"]) == lost / int(r["frames"])
+        assert float(r["not_ready_rate"]) == sum(map(int, reasons.values())) / int(r["frames"])
+        assert (r["rim_translation_error_m"] == "") is (lost == int(r["frames"]))
         assert 0.0 <= float(r["coverage"]) <= 1.0
         assert float(r["coverage"]) == pytest.approx(
             0.5 * (float(r["coverage_near"]) + float(r["coverage_far"])), abs=2e-6
@@ -417,6 +429,7 @@ def test_small_study_ranks_by_score_and_writes_the_same_bytes_twice(tmp_path: Pa
     # The seed's first conclusion, decided from the CSV's rows: the best auger row against
     # the one combine-body row.
     summary = json.loads((a / "summary.json").read_text(encoding="utf-8"))
+    assert summary["ipm_mode"] == "tracked"
     auger_rows = [r for r in rows if r["mount"].startswith("auger ")]
     (body_row,) = [r for r in rows if r["mount"] == "cab roof"]
     best_auger_row = max(auger_rows, key=lambda r: float(r["score"]))

@@ -138,3 +138,35 @@ def test_grain_heaped_to_the_rim_does_not_pull_the_rim_onto_it() -> None:
         moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
         assert moved < 0.02
         assert yaw < 0.5
+
+
+def test_the_rising_dust_hides_the_rim_and_nothing_else_does() -> None:
+    """``field_dust`` after the auger starts (12 and 24 s): with the dust the unload raises
+    the IPM loses the cart (``cart_lost``) even from the true pose; the same worlds without
+    the dust plume (and the lens dirt it deposits) keep the rim within 2 cm and 0.5°."""
+    import dataclasses
+
+    import scenes
+    from scenes.world import Timeline
+    from sensors.capture import StereoCapturer, frame_rng
+
+    scenario = scenes.load_scenario("field_dust")
+    timeline = Timeline(scenario)
+    spec = scenario.camera(scenario.perception.camera)
+    capturers = {"dust": StereoCapturer(spec), "clean": StereoCapturer(spec)}
+    for t in (12.0, 24.0):
+        dusty = timeline.world_at(t)
+        assert dusty.auger_on
+        assert dusty.plume is not None
+        for label, world in (("dust", dusty), ("clean", dataclasses.replace(dusty, plume=None))):
+            cap = capturers[label].capture(world, frame_rng(scenario.seed, round(10 * t)))
+            tracked = TrackingStereoIPM().analyse(
+                cap.left, cap.right, cap.rig, world.T_world_cart, world.cart, t
+            )
+            if label == "dust":
+                assert tracked.result.reason == "cart_lost", (t, tracked.track)
+                continue
+            assert tracked.T_world_cart is not None, (t, tracked.track)
+            moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
+            assert moved < 0.02
+            assert yaw < 0.5
