@@ -62,9 +62,10 @@ from sensors.lidar import METHODS
 #: Format tag and version of ``dataset.json``.
 DATASET_FORMAT = "grainsim.dataset"
 DATASET_VERSION = 2
-#: Format tag and version of the scores file ``grainsim score`` writes.
+#: Format tag and version of the scores file ``grainsim score`` writes (3: the cart pose
+#: errors of a prediction that gives its own pose, per frame and in ``overall.cart_pose``).
 SCORES_FORMAT = "grainsim.scores"
-SCORES_VERSION = 2
+SCORES_VERSION = 3
 
 #: Names at the top of a dataset folder.
 DATASET_RECORD = "dataset.json"
