@@ -128,21 +128,22 @@ def _believed_poses(
 
 def _inner(
     disparity: tuple[np.ndarray, tuple[slice, slice]], window: tuple[slice, slice]
-) -> np.ndarray:
+) -> np.ndarray | None:
     """The part of a disparity computed over a window (``disparity``: the raw array and
-    its (rows, columns) slices) that covers ``window``."""
+    its (rows, columns) slices) that covers ``window``; None when it does not hold it."""
     raw, (rows, cols) = disparity
+    if raw.shape != (rows.stop - rows.start, cols.stop - cols.start):
+        raise ValueError(
+            f"disparity of window {(rows, cols)!r} must have that window's shape, got {raw.shape}"
+        )
     inner_rows, inner_cols = window
-    if raw.shape != (rows.stop - rows.start, cols.stop - cols.start) or not (
+    if not (
         rows.start <= inner_rows.start
         and inner_rows.stop <= rows.stop
         and cols.start <= inner_cols.start
         and inner_cols.stop <= cols.stop
     ):
-        raise ValueError(
-            f"disparity of window {(rows, cols)!r}, shape {raw.shape}, does not hold the "
-            f"IPM's window {window!r}"
-        )
+        return None
     return raw[
         inner_rows.start - rows.start : inner_rows.stop - rows.start,
         inner_cols.start - cols.start : inner_cols.stop - cols.start,
@@ -334,8 +335,9 @@ class StereoIPM:
         """As :meth:`process`, with the disparity and the reason for the status.
 
         ``disparity``: SGBM's raw int16 disparity of this pair already computed over a
-        window ((rows, columns) slices) that holds :meth:`window`'s, e.g. by a cart tracker
-        that matched a wider region; then it is read instead of matching again."""
+        window ((rows, columns) slices), e.g. by a cart tracker that matched a wider
+        region; when that window holds :meth:`window`'s it is read instead of matching
+        again, else SGBM runs on this one's."""
         shape = (stereo.height, stereo.width)
         left_u8, right_u8 = check_u8(left_u8, "left_u8"), check_u8(right_u8, "right_u8")
         if left_u8.shape[:2] != shape or right_u8.shape[:2] != shape:
@@ -369,10 +371,9 @@ class StereoIPM:
         if np.percentile(grey, self.saturated_percentile) >= self.saturated_grey:
             return StereoIPMResult(empty, "saturated", 0.0, 0)
 
-        if disparity is None:
+        raw = None if disparity is None else _inner(disparity, window)
+        if raw is None:
             raw = self.config.matcher().compute(left, right)
-        else:
-            raw = _inner(disparity, window)
         keep = textured_within(left, opening, self.min_texture_grey)
         min_raw = self.config.min_disparity * 16
         if min_raw > 0:

@@ -172,13 +172,8 @@ class TrackingStereoIPM:
         if track.T_cam_cart is None:
             return TrackedResult(StereoIPMResult(empty, "cart_lost", 0.0, 0), track, None)
         believed = T_world_left @ track.T_cam_cart
-        # The heightmap reads the tracker's disparity when its window holds the IPM's
+        # The heightmap reads the tracker's disparity where its window holds the IPM's
         # (always, but where the fit moved the cart to the region's edge).
-        needed = self.ipm.window(stereo, believed, cart)
-        shared = needed is not None and all(
-            outer.start <= inner.start and inner.stop <= outer.stop
-            for inner, outer in zip(needed, window, strict=True)
-        )
         result = self.ipm.analyse(
             left_u8,
             right_u8,
@@ -187,6 +182,6 @@ class TrackingStereoIPM:
             cart,
             timestamp_s,
             stream=stream,
-            disparity=(raw, window) if shared else None,
+            disparity=(raw, window),
         )
         return TrackedResult(result, track, believed)

@@ -571,3 +571,17 @@ def test_an_opening_within_the_blind_columns_has_no_valid_disparity(half_full) -
         "not_ready",
     )
     _assert_no_stray_nan(res.output)
+
+
+def test_a_given_disparity_is_read_only_where_it_holds_the_window(half_full) -> None:
+    """A disparity whose window does not hold the IPM's is not read (SGBM matches this
+    frame itself: the same answer as without one); one of the wrong shape is refused."""
+    world, rig, left, right = half_full
+    ipm = StereoIPM()
+    plain = _analyse(ipm, world, rig, left, right)
+    corner = (np.zeros((1, 1), dtype=np.int16), (slice(0, 1), slice(0, 1)))
+    given = ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 1.5, disparity=corner)
+    np.testing.assert_array_equal(given.output.heights_m, plain.output.heights_m)
+    wrong = (np.zeros((2, 2), dtype=np.int16), (slice(0, 1), slice(0, 1)))
+    with pytest.raises(ValueError, match="must have that window's shape"):
+        ipm.analyse(left, right, rig, world.T_world_cart, world.cart, 1.5, disparity=wrong)
