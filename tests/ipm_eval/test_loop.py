@@ -134,7 +134,8 @@ def test_stereo_windows_give_the_full_frames_run(
 
 
 def test_sensing_ahead_gives_the_run_sensed_after_control() -> None:
-    """Scenario A at 320 x 180 with raindrops (lens state carried between frames) for 4 s:
+    """Scenario A at 320 x 180 with raindrops (lens state carried between frames) for 4 s,
+    the IPM handed the pose (the tracker needs larger images):
     the auger goes on at the start and the controller nudges, so some guesses of the next
     tick are dropped and some kept; sensed ahead or not, every series value, the metrics
     of the run and the final profiles are equal."""
@@ -146,8 +147,8 @@ def test_sensing_ahead_gives_the_run_sensed_after_control() -> None:
         )
         cameras.append(dataclasses.replace(cam, width_px=320, height_px=180, imaging=imaging))
     s = dataclasses.replace(s, duration_s=4.0, cameras=tuple(cameras))
-    ahead = run_loop(s, "stereo")
-    after = run_loop(s, "stereo", sense_ahead=False)
+    ahead = run_loop(s, "stereo_given_pose")
+    after = run_loop(s, "stereo_given_pose", sense_ahead=False)
     n_ticks = len(ahead.series["t_s"]) - 1
     assert 0 < ahead.metrics["ticks_sensed_ahead"] < n_ticks
     assert after.metrics["ticks_sensed_ahead"] == 0
