@@ -148,9 +148,11 @@ def air_density(world: Any, camera_xyz: np.ndarray) -> tuple[float, float]:
 
 def measure(s: Any, times: tuple[float, ...]) -> dict[str, Any]:
     """Capture and IPM figures of scenario ``s`` at ``times``."""
+    from grainsim.evaluation import gnss_hint
     from ipm_eval.metrics.errors import heightmap_errors
     from ipm_eval.perception.ipm_output import IPMOutput
     from ipm_eval.perception.stereo_ipm import StereoIPM, StreamState
+    from ipm_eval.perception.tracking_ipm import TrackingStereoIPM
     from scenes.world import Timeline
     from sensors.capture import StereoCapturer, frame_rng
 
@@ -158,6 +160,7 @@ def measure(s: Any, times: tuple[float, ...]) -> dict[str, Any]:
     capturer = StereoCapturer(s.camera("ipm"))
     ipm = StereoIPM()
     capture_ms, ipm_ms, maes, coverages, statuses, air = [], [], [], [], [], []
+    lost = []
     for k, t in enumerate(times):
         world = timeline.world_at(t)
         start = time.perf_counter()
@@ -170,6 +173,10 @@ def measure(s: Any, times: tuple[float, ...]) -> dict[str, Any]:
             cap.left, cap.right, cap.rig, world.T_world_cart, world.cart, t, stream=stream
         )
         ipm_ms.append(1000.0 * (time.perf_counter() - start))
+        tracked = TrackingStereoIPM().analyse(
+            cap.left, cap.right, cap.rig, gnss_hint(s, world, k), world.cart, t, stream=stream
+        )
+        lost.append(tracked.result.reason == "cart_lost")
         truth = IPMOutput.from_heightmap(world.grain, world.cart, "active", t).heights_m
         statuses.append(res.output.status)
         if res.output.status == "active":
@@ -184,6 +191,7 @@ def measure(s: Any, times: tuple[float, ...]) -> dict[str, Any]:
         "mae_m": float(np.mean(active)) if active else None,
         "coverage": float(np.mean(coverages)) if coverages else 0.0,
         "not_ready_rate": sum(st != "active" for st in statuses) / len(statuses),
+        "cart_lost_rate": sum(lost) / len(lost),
         "frames": len(times),
         "air_at_camera_per_m3": float(np.mean([a[0] for a in air])),
         "air_over_cart_per_m3": float(np.mean([a[1] for a in air])),
@@ -354,10 +362,20 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
                 _cm(r["mae_m"]),
                 f"{r['coverage']:.2f}",
                 f"{100 * r['not_ready_rate']:.0f} %",
+                f"{100 * r['cart_lost_rate']:.0f} %",
             ]
         )
     table = reporter.table(
-        ("variant", "render + image ms/pair", "IPM ms", "MAE cm", "coverage", "not_ready"), rows
+        (
+            "variant",
+            "render + image ms/pair",
+            "IPM ms",
+            "MAE cm",
+            "coverage",
+            "not_ready",
+            "cart_lost, tracking IPM",
+        ),
+        rows,
     )
     sweep_rows = [
         [
@@ -367,6 +385,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             _cm(r["mae_m"]),
             f"{r['coverage']:.2f}",
             f"{100 * r['not_ready_rate']:.0f} %",
+            f"{100 * r['cart_lost_rate']:.0f} %",
             "yes" if r["failed"] else "no",
         ]
         for r in figures["dust_sweep"]
@@ -379,6 +398,7 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
             "MAE cm",
             "coverage",
             "not_ready",
+            "cart_lost, tracking IPM",
             "failed",
         ),
         sweep_rows,
@@ -409,7 +429,9 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         "timeline, seed 0. ms: mean over the frames after the first (one capture each; the "
         "first builds the scene's meshes, the others update them). MAE over the seen cells "
         "of the active frames and coverage against the true 5 cm rim-relative heightmap; "
-        "not_ready: share of frames. Dust "
+        "not_ready: share of frames (IPM handed the true pose); cart_lost: share of the same "
+        "frames the IPM that finds the cart itself (a fresh tracker per frame, from the GNSS "
+        "hint of `grainsim evaluate-frames`) loses it. Dust "
         f"sweep: emission x{SWEEP_FACTOR:g} a step until not_ready >= {FAIL_NOT_READY:g} or "
         f"MAE > {100 * FAIL_MAE_M:g} cm, one step past; density is the plume's (particles/m³) "
         f"at the camera and over the cart's opening up to 2 m above the rim. Plot: "

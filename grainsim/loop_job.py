@@ -111,6 +111,25 @@ def summary_rows(metrics: dict[str, Any]) -> list[tuple[Any, ...]]:
             else f"max {100 * stats['max']:.1f}, final {100 * stats['final']:.1f}"
         )
         rows.append((f"MAE {name} (Eq. 6.11)", value, extra))
+    tracking = metrics.get("tracking")
+    if tracking is not None:
+        rows.append(
+            (
+                "cart tracked",
+                f"{100 * tracking['tracking_share']:.0f} % of frames",
+                f"cart_lost {100 * tracking['cart_lost_rate']:.0f} %, "
+                f"{tracking['lost_episodes']} lost episodes",
+            )
+        )
+        moved, yaw = tracking["rim_translation_error_m"], tracking["rim_yaw_error_deg"]
+        if moved is not None and yaw is not None:
+            rows.append(
+                (
+                    "rim pose error",
+                    f"{100 * moved['mean']:.2f} cm, {yaw['mean']:.2f}°",
+                    f"max {100 * moved['max']:.1f} cm, {yaw['max']:.2f}°",
+                )
+            )
     rows.append(
         ("real-time factor", f"{metrics['realtime_factor']:.2f}", f"{metrics['wall_s']:.1f} s wall")
     )

@@ -182,6 +182,15 @@ class Terrain:
         )
         return flat.reshape(x.shape)
 
+    def height_at(self, x_m: float, y_m: float) -> float:
+        """Terrain height at one world point (x, y), m: :meth:`height` without the
+        array's round trip (the same kernel, the same bits)."""
+        from scenes import field_kernel as kernel
+
+        return float(
+            kernel.terrain_height(self.kx, self.ky, self.phase, self.amp, float(x_m), float(y_m))
+        )
+
     def gradient(self, x_m: np.ndarray | float, y_m: np.ndarray | float) -> np.ndarray:
         """(..., 2) ∂h/∂x, ∂h/∂y at world (x, y), the shape of the broadcast inputs."""
         x, y = np.broadcast_arrays(
@@ -348,6 +357,35 @@ class Field:
         self._drawbar_tractor = np.array(
             [self._cart_eye[0] - s.tractor.antenna_to_cart_centre_m, 0.0, HITCH_EYE_HEIGHT_M]
         )
+        self._mode_amps = np.array([m[0] for m in self._modes], dtype=np.float64)
+        self._mode_omegas = np.array([m[1] for m in self._modes], dtype=np.float64)
+        self._mode_phases = np.array([m[2] for m in self._modes], dtype=np.float64)
+        self._mode_vertical = np.array([m[3] == "vertical" for m in self._modes], dtype=bool)
+        t = _FLAT if self.terrain is None else self.terrain
+        # What field_kernel.field_state takes that stays the same all run, in its order.
+        self._constants = (
+            t.kx,
+            t.ky,
+            t.phase,
+            t.amp,
+            self._combine_contacts,
+            self._tractor_contacts,
+            self._cart_wheels,
+            self._cart_eye,
+            self._drawbar_tractor,
+            self._weave_amps,
+            self._weave_lambdas,
+            self._weave_phases,
+            self._yaw_table,
+            ARTICULATION_STEP_M,
+            self.hitch_length_m,
+            self.articulated,
+            self._mode_amps,
+            self._mode_omegas,
+            self._mode_phases,
+            self._mode_vertical,
+            float(s.ground_speed_mps),
+        )
 
     @staticmethod
     def active(scenario: Scenario) -> bool:
@@ -408,57 +446,30 @@ class Field:
         """Every pose at ``t_s``: the combine's antenna over ``combine_xy_m``, the tractor's
         nominal antenna over ``tractor_xy_m`` (the aligned layout's), the boot and pivot
         at those combine-frame points (3,) m."""
-        s = self.scenario
-        t = _FLAT if self.terrain is None else self.terrain
-        travelled = s.ground_speed_mps * t_s
-        dy, tractor_yaw = self.weave(travelled)
-        cart_yaw = self.cart_yaw(travelled) if self.articulated else tractor_yaw
         from scenes import field_kernel as kernel
 
-        poses, points, ok = kernel.field_poses(
-            t.kx,
-            t.ky,
-            t.phase,
-            t.amp,
-            self._combine_contacts,
-            self._tractor_contacts,
-            self._cart_wheels,
-            self._cart_eye,
-            self._drawbar_tractor,
-            np.array(combine_xy_m, dtype=np.float64),
-            np.array((tractor_xy_m[0], tractor_xy_m[1] + dy)),
-            tractor_yaw,
-            cart_yaw,
+        poses, points, tractor_yaw, cart_yaw, rate, ok = kernel.field_state(
+            *self._constants,
+            float(t_s),
+            float(combine_xy_m[0]),
+            float(combine_xy_m[1]),
+            float(tractor_xy_m[0]),
+            float(tractor_xy_m[1]),
             np.ascontiguousarray(boot_combine_m, dtype=np.float64),
             np.ascontiguousarray(pivot_combine_m, dtype=np.float64),
+            bool(auger_on),
         )
         if not ok:
             raise ValueError(f"the vehicles found no resting pose on the terrain at {t_s:g} s")
-        Tc, Tt, Tk = poses[0], poses[1], poses[2]
-        boot_world, pivot_world, boot_cart = points[0], points[1], points[2]
-        rate = 0.0
-        if self.articulated:
-            rate = cart_yaw_rate(s.ground_speed_mps, self.hitch_length_m, tractor_yaw, cart_yaw)
-        if auger_on and self._modes:
-            boot_world = self._swing(t_s, pivot_world, boot_world, Tc)
+        boot_cart = points[2]
         return FieldPoses(
-            T_world_combine=Tc,
-            T_world_tractor=Tt,
-            T_world_cart=Tk,
-            auger_pivot_world_m=pivot_world,
-            boot_world_m=boot_world,
+            T_world_combine=poses[0],
+            T_world_tractor=poses[1],
+            T_world_cart=poses[2],
+            auger_pivot_world_m=points[1],
+            boot_world_m=points[0],
             boot_cart_m=(float(boot_cart[0]), float(boot_cart[1]), float(boot_cart[2])),
             tractor_yaw_rad=tractor_yaw,
             cart_yaw_rad=cart_yaw,
             cart_yaw_rate_rad_s=rate,
         )
-
-    def _swing(
-        self, t_s: float, pivot: np.ndarray, boot: np.ndarray, T_world_combine: np.ndarray
-    ) -> np.ndarray:
-        """The boot swung about the pivot by the vibration at ``t_s``."""
-        vertical, lateral = self.vibration_angles(t_s)
-        up = np.ascontiguousarray(T_world_combine[:3, 2])
-        from scenes import field_kernel as kernel
-
-        return kernel.swing(pivot, boot, up, vertical, lateral)

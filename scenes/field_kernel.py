@@ -43,12 +43,11 @@ def terrain_heights(kx, ky, phase, amp, x, y):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def rotation(yaw, pitch, roll):  # type: ignore[no-untyped-def]
-    """(3, 3) Rz(yaw) · Ry(pitch) · Rx(roll)."""
+def _rotation_into(R, yaw, pitch, roll):  # type: ignore[no-untyped-def]
+    # Rz(yaw) · Ry(pitch) · Rx(roll) written into the (3, 3) ``R``.
     cy, sy = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cr, sr = math.cos(roll), math.sin(roll)
-    R = np.empty((3, 3))
     R[0, 0] = cy * cp
     R[0, 1] = cy * sp * sr - sy * cr
     R[0, 2] = cy * sp * cr + sy * sr
@@ -58,6 +57,13 @@ def rotation(yaw, pitch, roll):  # type: ignore[no-untyped-def]
     R[2, 0] = -sp
     R[2, 1] = cp * sr
     R[2, 2] = cp * cr
+
+
+@numba.njit(cache=True)
+def rotation(yaw, pitch, roll):  # type: ignore[no-untyped-def]
+    """(3, 3) Rz(yaw) · Ry(pitch) · Rx(roll)."""
+    R = np.empty((3, 3))
+    _rotation_into(R, yaw, pitch, roll)
     return R
 
 
@@ -96,25 +102,24 @@ def _det3(J):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _solve3(J, r):  # type: ignore[no-untyped-def]
-    # Cramer's rule: a 3 × 3 solve without LAPACK's call overhead.
+def _solve3_into(out, M, J, r):  # type: ignore[no-untyped-def]
+    # Cramer's rule into ``out`` (3,), ``M`` (3, 3) the scratch: a 3 × 3 solve without
+    # LAPACK's call overhead or an allocation.
     d = _det3(J)
-    out = np.empty(3)
     for k in range(3):
-        M = J.copy()
+        M[:, :] = J
         M[:, k] = r
         out[k] = _det3(M) / d
-    return out
 
 
 @numba.njit(cache=True)
-def _rotation_derivatives(yaw, pitch, roll):  # type: ignore[no-untyped-def]
-    # R = Rz(yaw)·Ry(pitch)·Rx(roll) and its derivatives along pitch and roll, closed form.
+def _rotation_derivatives_into(R, dp, dr, yaw, pitch, roll):  # type: ignore[no-untyped-def]
+    # R = Rz(yaw)·Ry(pitch)·Rx(roll) and its derivatives along pitch and roll, closed
+    # form, written into the (3, 3) ``R``, ``dp``, ``dr``.
     cy, sy = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cr, sr = math.cos(roll), math.sin(roll)
-    R = rotation(yaw, pitch, roll)
-    dp = np.empty((3, 3))
+    _rotation_into(R, yaw, pitch, roll)
     dp[0, 0] = -cy * sp
     dp[0, 1] = cy * cp * sr
     dp[0, 2] = cy * cp * cr
@@ -124,7 +129,6 @@ def _rotation_derivatives(yaw, pitch, roll):  # type: ignore[no-untyped-def]
     dp[2, 0] = -cp
     dp[2, 1] = -sp * sr
     dp[2, 2] = -sp * cr
-    dr = np.empty((3, 3))
     dr[0, 0] = 0.0
     dr[0, 1] = cy * sp * cr + sy * sr
     dr[0, 2] = -cy * sp * sr + sy * cr
@@ -134,7 +138,15 @@ def _rotation_derivatives(yaw, pitch, roll):  # type: ignore[no-untyped-def]
     dr[2, 0] = 0.0
     dr[2, 1] = cp * cr
     dr[2, 2] = -cp * sr
-    return R, dp, dr
+
+
+@numba.njit(cache=True)
+def _all_within(r, tol):  # type: ignore[no-untyped-def]
+    # True when every |r[i]| < tol (False when any is NaN), without an allocation.
+    within = True
+    for i in range(r.size):
+        within &= abs(r[i]) < tol
+    return within
 
 
 @numba.njit(cache=True)
@@ -147,8 +159,13 @@ def rest_ground(kx, ky, phase, amp, contacts, yaw, ox, oy):  # type: ignore[no-u
     oz = terrain_height(kx, ky, phase, amp, ox, oy)
     J = np.empty((3, 3))
     r = np.empty(3)
+    R = np.empty((3, 3))
+    dp = np.empty((3, 3))
+    dr = np.empty((3, 3))
+    M = np.empty((3, 3))
+    step = np.empty(3)
     for _ in range(_MAX_NEWTON):
-        R, dp, dr = _rotation_derivatives(yaw, pitch, roll)
+        _rotation_derivatives_into(R, dp, dr, yaw, pitch, roll)
         for i in range(3):
             c0, c1, c2 = contacts[i, 0], contacts[i, 1], contacts[i, 2]
             w0, w1, w2 = _mv(R, c0, c1, c2)
@@ -159,9 +176,9 @@ def rest_ground(kx, ky, phase, amp, contacts, yaw, ox, oy):  # type: ignore[no-u
             J[i, 0] = a2 - gx * a0 - gy * a1
             J[i, 1] = b2 - gx * b0 - gy * b1
             J[i, 2] = 1.0
-        if np.max(np.abs(r)) < _NEWTON_TOL_M:
+        if _all_within(r, _NEWTON_TOL_M):
             return pitch, roll, oz, True
-        step = _solve3(J, r)
+        _solve3_into(step, M, J, r)
         pitch -= step[0]
         roll -= step[1]
         oz -= step[2]
@@ -177,9 +194,12 @@ def rest_hitched(kx, ky, phase, amp, wheels, eye, drawbar, yaw):  # type: ignore
     roll = 0.0
     J = np.empty((2, 2))
     r = np.empty(2)
+    R = np.empty((3, 3))
+    dp = np.empty((3, 3))
+    dr = np.empty((3, 3))
     e0, e1, e2 = eye[0], eye[1], eye[2]
     for _ in range(_MAX_NEWTON):
-        R, dp, dr = _rotation_derivatives(yaw, pitch, roll)
+        _rotation_derivatives_into(R, dp, dr, yaw, pitch, roll)
         q0, q1, q2 = _mv(R, e0, e1, e2)
         o0, o1, o2 = drawbar[0] - q0, drawbar[1] - q1, drawbar[2] - q2
         p0, p1, p2 = _mv(dp, e0, e1, e2)
@@ -195,7 +215,7 @@ def rest_hitched(kx, ky, phase, amp, wheels, eye, drawbar, yaw):  # type: ignore
             b0, b1, b2 = b0 - s0, b1 - s1, b2 - s2
             J[i, 0] = a2 - gx * a0 - gy * a1
             J[i, 1] = b2 - gx * b0 - gy * b1
-        if np.max(np.abs(r)) < _NEWTON_TOL_M:
+        if _all_within(r, _NEWTON_TOL_M):
             return pitch, roll, True
         d = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
         pitch -= (r[0] * J[1, 1] - J[0, 1] * r[1]) / d
@@ -322,6 +342,101 @@ def field_poses(  # type: ignore[no-untyped-def]
     points[2, 1] = R[0, 1] * b0 + R[1, 1] * b1 + R[2, 1] * b2
     points[2, 2] = R[0, 2] * b0 + R[1, 2] * b1 + R[2, 2] * b2
     return poses, points, ok_c and ok_t and ok_k
+
+
+@numba.njit(cache=True)
+def field_state(  # type: ignore[no-untyped-def]
+    kx,
+    ky,
+    phase,
+    amp,
+    combine_contacts,
+    tractor_contacts,
+    cart_wheels,
+    cart_eye,
+    drawbar_tractor,
+    weave_amps,
+    weave_wavelengths,
+    weave_phases,
+    yaw_table,
+    yaw_step_m,
+    hitch_length_m,
+    articulated,
+    mode_amps,
+    mode_omegas,
+    mode_phases,
+    mode_vertical,
+    speed_mps,
+    t_s,
+    combine_x,
+    combine_y,
+    tractor_x,
+    tractor_y,
+    boot_combine,
+    pivot_combine,
+    auger_on,
+):
+    """The field at ``t_s`` in one call: the tractor's weave after ``speed_mps`` · ``t_s``
+    of travel (:func:`weave_offset`, its heading the path's slope), the cart's yaw from
+    its :func:`cart_yaw_table` ``yaw_table`` when ``articulated`` (else the tractor's), the
+    poses of :func:`field_poses` (the combine's antenna over (``combine_x``,
+    ``combine_y``), the tractor's nominal one over (``tractor_x``, ``tractor_y``), moved
+    sideways by the weave), the cart's yaw rate, and while ``auger_on`` the boot swung by
+    the vibration modes (amplitudes rad, angular frequencies rad/s, phases rad, whether
+    each is ``vertical``; :func:`swing`). Returns (poses (3, 4, 4); the boot (swung) and
+    pivot in the world and the boot (unswung) in the cart frame, (3, 3); tractor yaw,
+    cart yaw, cart yaw rate; converged)."""
+    travelled = speed_mps * t_s
+    lateral_m, slope = weave_offset(weave_amps, weave_wavelengths, weave_phases, travelled)
+    tractor_yaw = math.atan(slope)
+    cart_yaw = tractor_yaw
+    if articulated:
+        cart_yaw = cart_yaw_at(
+            yaw_table,
+            yaw_step_m,
+            weave_amps,
+            weave_wavelengths,
+            weave_phases,
+            hitch_length_m,
+            travelled,
+        )
+    combine_at = np.empty(2)
+    combine_at[0], combine_at[1] = combine_x, combine_y
+    tractor_at = np.empty(2)
+    tractor_at[0], tractor_at[1] = tractor_x, tractor_y + lateral_m
+    poses, points, ok = field_poses(
+        kx,
+        ky,
+        phase,
+        amp,
+        combine_contacts,
+        tractor_contacts,
+        cart_wheels,
+        cart_eye,
+        drawbar_tractor,
+        combine_at,
+        tractor_at,
+        tractor_yaw,
+        cart_yaw,
+        boot_combine,
+        pivot_combine,
+    )
+    rate = 0.0
+    if articulated:
+        rate = speed_mps / hitch_length_m * math.sin(tractor_yaw - cart_yaw)
+    if auger_on and mode_amps.size > 0:
+        vertical = 0.0
+        lateral = 0.0
+        for j in range(mode_amps.size):
+            a = mode_amps[j] * math.sin(mode_omegas[j] * t_s + mode_phases[j])
+            if mode_vertical[j]:
+                vertical += a
+            else:
+                lateral += a
+        up = np.empty(3)
+        up[0], up[1], up[2] = poses[0, 0, 2], poses[0, 1, 2], poses[0, 2, 2]
+        points[0, :] = swing(points[1], points[0], up, vertical, lateral)
+    return poses, points, tractor_yaw, cart_yaw, rate, ok
 
 
 @numba.njit(cache=True)

@@ -220,6 +220,37 @@ class _Pending:
     ground_m: list[float]
 
 
+def _pour_moments(
+    spec: RisingDustSpec, release_s: float, pend: _Pending
+) -> tuple[np.ndarray, float, float]:
+    """The moment match of a puff's pour at its release ``release_s`` (module docstring):
+    its centre (3,) world m, its initial variance m² and its ground height m."""
+    counts = np.array(pend.counts)
+    age = np.maximum(release_s - np.array(pend.land_s), 0.0)
+    drift = np.array([spec.wind_mps[0], spec.wind_mps[1], -spec.settling_mps])
+    centres = np.array(pend.points) + age[:, None] * drift
+    weights = counts / counts.sum()
+    centre = weights @ centres
+    spread = np.sum((centres - centre) ** 2, axis=1) / 3.0
+    var0 = float(weights @ (spec.initial_sigma_m**2 + 2.0 * spec.diffusivity_m2_s * age + spread))
+    ground = float(weights @ np.array(pend.ground_m))
+    return centre, var0, ground
+
+
+def _one_part_moments(
+    spec: RisingDustSpec, release_s: float, pend: _Pending
+) -> tuple[np.ndarray, float, float]:
+    """:func:`_pour_moments` of a pour of one part (one fill step per puff, the common
+    case), in scalars: the part's weight is exactly 1 and its spread 0, and each weighted
+    sum is the one term plus 0.0, as numpy's sums give it (a −0.0 becomes +0.0)."""
+    age = max(release_s - pend.land_s[0], 0.0)
+    drift = (spec.wind_mps[0], spec.wind_mps[1], -spec.settling_mps)
+    point = pend.points[0]
+    centre = np.array([float(point[i]) + age * drift[i] + 0.0 for i in range(3)])
+    var0 = spec.initial_sigma_m**2 + 2.0 * spec.diffusivity_m2_s * age + 0.0
+    return centre, var0, pend.ground_m[0] + 0.0
+
+
 def _finite_time(name: str, value: float) -> float:
     t = float(value)
     if not math.isfinite(t):
@@ -304,7 +335,7 @@ class DustPlume:
             point = impact_point_world(world)
             point[2] += self.spec.release_height_m
             terrain = world.terrain
-            ground = 0.0 if terrain is None else float(terrain.height(point[0], point[1]))
+            ground = 0.0 if terrain is None else terrain.height_at(point[0], point[1])
             rate = self.spec.emission_per_m3 * flow
             a = t0
             k = math.floor(a / P + _GRID_TOLERANCE)
@@ -340,7 +371,6 @@ class DustPlume:
         assert pend is not None  # only called with a pending puff
         self._pending = None
         spec = self.spec
-        counts = np.array(pend.counts)
         for c in pend.counts:
             self._emitted_real += c
         whole = math.floor(self._emitted_real + 0.5)
@@ -349,16 +379,8 @@ class DustPlume:
         if n <= 0:
             return
         release = (pend.index + 1) * spec.puff_interval_s + max(pend.fall_s)
-        age = np.maximum(release - np.array(pend.land_s), 0.0)
-        drift = np.array([spec.wind_mps[0], spec.wind_mps[1], -spec.settling_mps])
-        centres = np.array(pend.points) + age[:, None] * drift
-        weights = counts / counts.sum()
-        centre = weights @ centres
-        spread = np.sum((centres - centre) ** 2, axis=1) / 3.0
-        var0 = float(
-            weights @ (spec.initial_sigma_m**2 + 2.0 * spec.diffusivity_m2_s * age + spread)
-        )
-        ground = float(weights @ np.array(pend.ground_m))
+        moments = _one_part_moments if len(pend.counts) == 1 else _pour_moments
+        centre, var0, ground = moments(spec, release, pend)
         height = float(centre[2]) - ground
         settle_age = max(height, 0.0) / spec.settling_mps if spec.settling_mps > 0.0 else math.inf
         wind = math.hypot(spec.wind_mps[0], spec.wind_mps[1])

@@ -74,6 +74,7 @@ from ipm_eval.loop.result import SERIES_COLUMNS, LoopResult, TickRecord, run_met
 from ipm_eval.loop.sense_ahead import SenseAhead
 from ipm_eval.loop.sensing import cart_lidar, gnss_boot_x, gnss_cart_hint
 from ipm_eval.metrics.errors import neighbourhood_mae
+from ipm_eval.metrics.tracking import rim_pose_error
 from ipm_eval.perception.ipm_output import IPMOutput, impact_cell_of
 from ipm_eval.perception.sources import (
     Perception,
@@ -411,6 +412,20 @@ class ClosedLoop:
         tick.sensors_s = time.perf_counter() - clock
         return tick
 
+    def _tracking_of(self, tick: _Tick) -> tuple[str, tuple[float, float]]:
+        """What the perception (or the one a fusing perception wraps) says of the tick just
+        observed: its ``last_reason`` (empty when it has none) and, when it has a
+        ``last_T_cam_cart``, that pose's error against the truth in the true left camera's
+        frame (m, deg; NaN without a pose or a stereo capture)."""
+        source = getattr(self.perception, "inner", self.perception)
+        reason = getattr(source, "last_reason", None)
+        T_cam_cart = getattr(source, "last_T_cam_cart", None)
+        error = (math.nan, math.nan)
+        if T_cam_cart is not None and tick.stereo is not None:
+            T_true = np.linalg.inv(tick.stereo.rig.left.T_world_cam) @ tick.world.T_world_cart
+            error = rim_pose_error(T_true, T_cam_cart)
+        return ("" if reason is None else str(reason)), error
+
     def _next_tick(self, k: int, plant: _Plant, auger_on: bool) -> _Tick:
         """Tick ``k``: ``plant`` (tick k − 1's, nudged as commanded) advanced one period in
         place with the auger ``auger_on``, then sensed."""
@@ -423,12 +438,13 @@ class ClosedLoop:
                 plant.sync.step(self._dt_s)
             return self._sense(k, plant, auger_on, time.perf_counter() - clock)
         dx, dy, dz = plant.pour_offset_m
-        x_start = self._geometry.boot_x_cart_m(plant.sync.position_m)
+        x = x_start = self._geometry.boot_x_cart_m(plant.sync.position_m)
         source = plant.world
         if plant.plume is not None and source is not None and source.flow_m3s != flow:
             source = dataclasses.replace(source, flow_m3s=flow)
         for i in range(self._n_sub):
-            x = self._geometry.boot_x_cart_m(plant.sync.position_m)
+            if i > 0:  # the first step's is x_start: nothing moved the tractor since
+                x = self._geometry.boot_x_cart_m(plant.sync.position_m)
             if plant.plume is not None and source is not None:
                 plant.plume.emit((k - 1) * self.period_s + i * self._dt_s, self._dt_s, source)
             plant.model.step((x + dx, self._boot_y + dy, self._boot_z + dz), flow, self._dt_s)
@@ -455,7 +471,9 @@ class ClosedLoop:
         estimating = self._estimating
         frame = None
         fusion_s = 0.0
+        ipm_reason, rim_error = "", (math.nan, math.nan)
         if spec.in_outage(t):
+            ipm_reason = "outage"
             obs = IPMOutput.not_ready(t)
             if estimating is not None:
                 estimating.fuse(t, obs, boot, auger_on)
@@ -486,6 +504,7 @@ class ClosedLoop:
             if estimating is not None:
                 fusion_s = estimating.fusion_wall_s
             stage["perception"] += observe_s - fusion_s
+            ipm_reason, rim_error = self._tracking_of(tick)
         ok = obs.status == "active"
         if ok:
             self._last_obs = obs
@@ -545,6 +564,9 @@ class ClosedLoop:
             spilled_bu=model.spilled_m3 / BUSHEL_M3,
             observation=obs,
             command=command,
+            ipm_reason=ipm_reason,
+            rim_translation_error_m=rim_error[0],
+            rim_yaw_error_deg=rim_error[1],
         )
         _append(self._series, **record.series_row())
         if self.recorder is not None:

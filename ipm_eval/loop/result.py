@@ -5,6 +5,7 @@ the figures of :mod:`ipm_eval.loop.figures`)."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -37,6 +38,9 @@ SERIES_COLUMNS = (
     "mae_fusion_m",
     "in_cart_bu",
     "spilled_bu",
+    "ipm_reason",
+    "rim_translation_error_m",
+    "rim_yaw_error_deg",
 )
 
 
@@ -125,7 +129,31 @@ def run_metrics(
         "realtime_factor": duration / wall_s if wall_s > 0 else math.inf,
         "mae_m": mae,
         "not_ready_share": float(np.mean([st != "active" for st in series["status"]])),
+        "tracking": tracking_metrics(series),
     }
+
+
+def tracking_metrics(series: dict[str, list[Any]]) -> dict[str, Any] | None:
+    """How a perception that tracks the cart kept it over a run (None for one that does
+    not: no tick has a rim pose error and none was ``cart_lost``): over the ticks outside
+    scheduled outages, :func:`ipm_eval.metrics.tracking.tracking_summary` (tracking share,
+    ``cart_lost`` rate, time to the first pose, lost episodes and their durations) and the
+    rim pose error's mean and max over the ticks with a pose."""
+    from ipm_eval.metrics.tracking import tracking_summary
+
+    keep = [k for k, why in enumerate(series["ipm_reason"]) if why != "outage"]
+    moved = np.asarray([series["rim_translation_error_m"][k] for k in keep], dtype=np.float64)
+    yaw = np.asarray([series["rim_yaw_error_deg"][k] for k in keep], dtype=np.float64)
+    reasons = [series["ipm_reason"][k] for k in keep]
+    has_pose = np.isfinite(moved)
+    if not has_pose.any() and "cart_lost" not in reasons:
+        return None
+    summary = tracking_summary([series["t_s"][k] for k in keep], list(has_pose), reasons)
+    out = dataclasses.asdict(summary)
+    out["lost_durations_s"] = list(summary.lost_durations_s)
+    out["rim_translation_error_m"] = _stats(list(moved[has_pose]))
+    out["rim_yaw_error_deg"] = _stats(list(yaw[has_pose]))
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,6 +193,14 @@ class TickRecord:
         model-only predictor and the fusion estimate, m; NaN where there is none.
     in_cart_bu, spilled_bu:
         Grain in the cart and spilled so far, bu (before the plant advances).
+    ipm_reason:
+        Why the perception answered as it did, when it says (a perception with
+        ``last_reason``: the reference stereo IPM's ``ok``, ``cart_lost``, ``out_of_view``,
+        ...); ``outage`` in a scheduled outage; empty otherwise.
+    rim_translation_error_m, rim_yaw_error_deg:
+        The error of the cart pose the perception believes (one with ``last_T_cam_cart``,
+        the tracking stereo IPM) against the true cart pose in the true left camera's
+        frame (:func:`ipm_eval.metrics.tracking.rim_pose_error`); NaN without a pose.
     observation:
         The IPM message of the tick.
     command:
@@ -189,6 +225,9 @@ class TickRecord:
     spilled_bu: float
     observation: IPMOutput
     command: UnloadingCommand
+    ipm_reason: str = ""
+    rim_translation_error_m: float = math.nan
+    rim_yaw_error_deg: float = math.nan
 
     def series_row(self) -> dict[str, Any]:
         """The tick's row of ``series.csv`` (column → value, :data:`SERIES_COLUMNS`)."""
@@ -207,4 +246,7 @@ class TickRecord:
             "mae_fusion_m": self.mae_fusion_m,
             "in_cart_bu": self.in_cart_bu,
             "spilled_bu": self.spilled_bu,
+            "ipm_reason": self.ipm_reason,
+            "rim_translation_error_m": self.rim_translation_error_m,
+            "rim_yaw_error_deg": self.rim_yaw_error_deg,
         }

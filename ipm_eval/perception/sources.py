@@ -210,6 +210,20 @@ class StereoPerception:
         self.ipm.reset()
         self.last = None
 
+    @property
+    def last_reason(self) -> str | None:
+        """The last frame's reason (``ok``, ``cart_lost``, ``out_of_view``, ...); None before
+        the first."""
+        return None if self.last is None else str(self.last.result.reason)
+
+    @property
+    def last_T_cam_cart(self) -> np.ndarray | None:
+        """(4, 4) float64 the cart pose in the left camera's frame behind the last answer,
+        m; None without a track."""
+        if self.last is None or self.last.T_world_cart is None or self.last.track is None:
+            return None
+        return self.last.track.T_cam_cart  # type: ignore[no-any-return]
+
     def observe(self, frame: PerceptionFrame) -> IPMOutput:
         cap = frame.stereo
         if cap is None:

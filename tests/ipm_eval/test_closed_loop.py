@@ -52,12 +52,12 @@ TIMING_KEYS = ("wall_s", "realtime_factor", "stage_wall_s")
 #: deliberate, regenerate them with ``.venv/bin/python tests/ipm_eval/test_closed_loop.py``.
 PINNED_DIGESTS = {
     "ground_truth": (
-        "a946635e2d721f559e4af3151b6965a8945d20376f96497cc395bd9f09df553f",
-        "333f1701bc42fd27435012e7de411f56bb3e9062afca11b84e17338b8cc3ded3",
+        "b6ded6a492f9c8ccb1e9d0ba6ac88852bcb9529d70c83d30cb3c77ccd8bb2c57",
+        "5c66d093058e472b3944d66df1af8d691430963449776f2234b4fe1c9382f0f5",
     ),
     "stereo_given_pose+fusion": (
-        "a1c4459b1bfc7830e263e1fb94560a8c9d54630adb61d6017d166b063b3d6d59",
-        "e7c0a3912e6ae5b2a879f3c0b90a5be51eee0dd294c9ef232357b6b5b1d0756b",
+        "96db96061686ddcde40c157538eeadd2678c0a102df1650c42a4ae7f98ee7d5a",
+        "6f777177a059556f09a11dddd79d9f8c04908434c3b9bcf1a7eec659129b0381",
     ),
 }
 
