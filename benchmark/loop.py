@@ -104,6 +104,8 @@ def run(quick: bool) -> dict[str, Any]:
         )
     stereo = max(runs, key=lambda m: m["realtime_factor"])
     given = max(given_runs, key=lambda m: m["realtime_factor"])
+    # the field's camera-only loop, once: what fusion saves when the IPM loses the cart
+    field_camera = run_loop(dataclasses.replace(field, duration_s=duration), "stereo").metrics
     field_stereo = max(field_runs, key=lambda m: m["realtime_factor"])
     ticks = round(duration * s.perception.rate_hz) + 1
     per_tick_ms = {k: 1000.0 * v / ticks for k, v in stereo["stage_wall_s"].items()}
@@ -131,6 +133,11 @@ def run(quick: bool) -> dict[str, Any]:
         },
         "field_mae_m": field_stereo["mae_m"],
         "field_auto_stops": field_stereo["auto_stops"],
+        "field_tracking": field_stereo["tracking"],
+        "field_camera_only_mae_m": field_camera["mae_m"],
+        "field_camera_only_auto_stops": field_camera["auto_stops"],
+        "field_camera_only_tracking": field_camera["tracking"],
+        "tracking": stereo["tracking"],
         "mae_m": stereo["mae_m"],
         "auto_stops": stereo["auto_stops"],
         "rtf_given_pose": given["realtime_factor"],
@@ -171,6 +178,22 @@ def _mae(mae_m: dict[str, Any], stops: int) -> str:
         return "n/a" if value is None else f"{100.0 * value:.1f} cm"
 
     return f"camera {cm('camera')} / fusion {cm('fusion')}, {stops} auto-stops"
+
+
+def _max_cm(mae_m: dict[str, Any], key: str) -> str:
+    """The run's largest Eq. 6.11 MAE of ``key``, cm, or n/a."""
+    stats = mae_m.get(key)
+    return "n/a" if not isinstance(stats, dict) else f"{100.0 * stats['max']:.1f} cm"
+
+
+def _tracked(tracking: dict[str, Any] | None) -> str:
+    """``X % / Y % / N`` of a run's tracking figures, or n/a."""
+    if tracking is None:
+        return "n/a"
+    return (
+        f"{100 * tracking['tracking_share']:.0f} % / {100 * tracking['cart_lost_rate']:.0f} % "
+        f"/ {tracking['lost_episodes']}"
+    )
 
 
 def main(args: argparse.Namespace, reporter: Reporter) -> int:
@@ -277,6 +300,20 @@ def main(args: argparse.Namespace, reporter: Reporter) -> int:
         + _mae(figures["given_pose_mae_m"], figures["given_pose_auto_stops"])
         + f"; {FIELD_PRESET} tracking "
         + _mae(figures["field_mae_m"], figures["field_auto_stops"])
+        + ", camera only (`stereo`, one run) "
+        + _mae(figures["field_camera_only_mae_m"], figures["field_camera_only_auto_stops"])
+        + ". Largest Eq. 6.11 MAE over the run, camera only against fusion, "
+        f"{FIELD_PRESET}: {_max_cm(figures['field_camera_only_mae_m'], 'camera')} against "
+        f"{_max_cm(figures['field_mae_m'], 'fusion')} (the seed's field test: about 0.1 m "
+        "between them). Cart tracked (share of frames, cart_lost share, lost episodes): "
+        + "; ".join(
+            f"{what} {_tracked(figures[key])}"
+            for what, key in (
+                (SCENARIO, "tracking"),
+                (f"{FIELD_PRESET} with fusion", "field_tracking"),
+                (f"{FIELD_PRESET} camera only", "field_camera_only_tracking"),
+            )
+        )
         + "."
     )
     reporter.write_results(args, "loop", table, note, peer_table)

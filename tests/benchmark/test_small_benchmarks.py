@@ -48,6 +48,10 @@ def test_loop_benchmark_quick() -> None:
         assert figures[key] == max(runs), key
         assert min(runs) <= figures[f"{key}_median"] <= max(runs), key
     assert figures["rtf_ground_truth"] > figures["rtf_stereo_fusion_720p"]
+    # stereo+fusion and stereo find the cart themselves: the runs carry tracking figures
+    for key in ("tracking", "field_tracking", "field_camera_only_tracking"):
+        assert 0.0 <= figures[key]["tracking_share"] <= 1.0, key
+    assert figures["tracking_wall_ratio"] > 0
     assert set(figures["stereo_ms_per_tick"]) == {
         "sensors",
         "perception",
