@@ -190,6 +190,11 @@ MAX_YAW_RATE_DEG_S = 30.0
 #: frames' translation error of ~1 cm, 5× their 0.2° yaw error).
 JUMP_SLACK_M = 0.05
 JUMP_SLACK_DEG = 1.0
+#: In ``lost``, the hint's own search is skipped when it lies within this share of the
+#: search's offset and yaw range of the last track (chosen: a half leaves the hint's
+#: neighbourhood to half the radius inside the last track's search, and halves the cost
+#: of a lost frame, two full searches, when the two agree).
+PRIOR_OVERLAP = 0.5
 #: Margin of :func:`rim_region_cart` beyond the wall tops when tracking, m. Chosen: the
 #: points join the edge-led fit at the 0.12 m gate of stage
 #: :data:`EDGE_LED_POINTS_FROM_STAGE`, plus 3 cm of the cart's move between two frames
@@ -949,9 +954,10 @@ class RimTracker:
       (:data:`MAX_RELATIVE_SPEED_MPS` · dt + :data:`JUMP_SLACK_M` of translation, or
       :data:`MAX_YAW_RATE_DEG_S` · dt + :data:`JUMP_SLACK_DEG` of yaw) is rejected and
       moves to ``lost`` (event ``jump``); otherwise it stays in ``track`` (``tracked``).
-    - In ``lost`` each frame re-acquires from the hint and from the last track (when
-      either exists), keeping the good fit with the most inliers; a good fit moves to
-      ``track`` (``acquired``).
+    - In ``lost`` each frame re-acquires from the last track and from the hint (when
+      either exists; the hint's search only when it lies farther than
+      :data:`PRIOR_OVERLAP` of the search's range from the last track), keeping the good
+      fit with the most inliers; a good fit moves to ``track`` (``acquired``).
     - Without a hint and a last track there is nothing to fit from: event ``no_prior``,
       the state is kept.
     - The reported pose is the fit's only in ``track``; otherwise None (the IPM reports
@@ -1017,7 +1023,13 @@ class RimTracker:
                 return TrackResult("lost", fit, None, "jump")
             self.last_T_cam_cart = fit.T_cam_cart
             return TrackResult("track", fit, fit.T_cam_cart, "tracked")
-        priors = [T for T in (hint, self.last_T_cam_cart) if T is not None]
+        priors = [T for T in (self.last_T_cam_cart, hint) if T is not None]
+        if len(priors) == 2:
+            moved_m, yaw_deg = pose_difference(priors[0], priors[1])
+            if moved_m <= PRIOR_OVERLAP * ACQUIRE_RADIUS_M and (
+                yaw_deg <= PRIOR_OVERLAP * ACQUIRE_YAW_RANGE_DEG
+            ):
+                priors = priors[:1]  # the last track's search covers the hint's
         if not priors:
             return TrackResult(self.state, None, None, "no_prior")
         fits = [

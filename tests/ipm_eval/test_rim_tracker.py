@@ -20,6 +20,7 @@ from ipm_eval.perception.rim_tracker import (
     ACQUIRE_RADIUS_M,
     JUMP_SLACK_M,
     MAX_RELATIVE_SPEED_MPS,
+    PRIOR_OVERLAP,
     RimTracker,
     fit_rim,
     pose_difference,
@@ -393,3 +394,32 @@ def test_boot_side_mount_sees_one_long_rim_and_reports_no_pose() -> None:
 def test_image_and_rig_come_together(cart: CartSpec, cloud: np.ndarray) -> None:
     with pytest.raises(ValueError, match="left_grey and stereo must be given together"):
         fit_rim(cloud, cart, T_CAM_CART, "track", 0.0, np.zeros((4, 4), np.uint8), None)
+
+
+def test_a_lost_frame_searches_from_the_hint_only_when_it_is_elsewhere(
+    cart: CartSpec, cloud: np.ndarray, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """In ``lost`` the last track is searched from; the hint too only when it lies beyond
+    PRIOR_OVERLAP of the search's range from it (one search then covers both)."""
+    import ipm_eval.perception.rim_tracker as rim_tracker
+
+    priors: list[np.ndarray] = []
+    fit = rim_tracker.fit_rim
+
+    def counting(points, cart_, prior, search, *args):  # type: ignore[no-untyped-def]
+        priors.append(prior)
+        return fit(points, cart_, prior, search, *args)
+
+    near = T_CAM_CART @ _pose(0.5 * PRIOR_OVERLAP * ACQUIRE_RADIUS_M, 0.0, 0.0, 1.0)
+    far = T_CAM_CART @ _pose(1.01 * PRIOR_OVERLAP * ACQUIRE_RADIUS_M, 0.0, 0.0, 1.0)
+    for hint, searches in ((near, 1), (far, 2)):
+        tracker = RimTracker()
+        assert tracker.update(cloud, cart, T_CAM_CART, 0.1).state == "track"
+        assert tracker.update(np.empty((0, 3)), cart, hint, 0.1).state == "lost"
+        monkeypatch.setattr(rim_tracker, "fit_rim", counting)
+        priors.clear()
+        back = tracker.update(cloud, cart, hint, 0.1)
+        monkeypatch.setattr(rim_tracker, "fit_rim", fit)
+        assert (back.state, back.event) == ("track", "acquired")
+        assert len(priors) == searches
+        assert np.array_equal(priors[-1], hint) == (searches == 2)
