@@ -53,7 +53,10 @@ with x.
   cart is not determined. The ends of the long sides do not count: where a long side's
   points stop may be the edge of the view, of the valid disparities or of the dust, not
   the corner.
-- ``residual``: the noise-weighted RMS residual exceeds :data:`MAX_RMS_RESIDUAL_M`.
+- ``residual``: the noise-weighted RMS residual of the wall-top points exceeds
+  :data:`MAX_RMS_RESIDUAL_M`, judged whenever :data:`MIN_SIDE_INLIERS` of them are
+  inliers: the points there are must agree with the edges (with grain heaped over the
+  rim, the edges alone fitted a cart 0.4 m off whose 70 wall-top points read 8 cm).
 
 With both long sides and an end in view every one of the six parameters is determined:
 yaw, y, height, pitch and roll from the long sides, x from the end.
@@ -622,7 +625,7 @@ def _reason(
         return "one_long_side"
     if not (seen[2] or seen[3]):
         return "ends_not_seen"
-    if n_inliers >= MIN_RIM_POINTS and not rms <= MAX_RMS_RESIDUAL_M:
+    if n_inliers >= MIN_SIDE_INLIERS and not rms <= MAX_RMS_RESIDUAL_M:
         return "residual"
     if n_edge_inliers >= MIN_EDGE_INLIERS and not edge_rms_px <= MAX_EDGE_RMS_PX:
         return "edge_residual"

@@ -170,3 +170,26 @@ def test_the_rising_dust_hides_the_rim_and_nothing_else_does() -> None:
             moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
             assert moved < 0.02
             assert yaw < 0.5
+
+
+def test_no_confident_pose_where_the_points_disagree_with_the_edges() -> None:
+    """The default unload at 240 s, grain heaped over the rim, day, from its GNSS hint (the
+    frame of ``grainsim evaluate-frames default``): the rim's edges fit a cart 0.4 m off,
+    and the few wall-top points left (about 70) disagree by 8 cm RMS. The IPM says
+    ``cart_lost`` rather than give that pose."""
+    import scenes
+    from grainsim.evaluation import gnss_hint
+    from sensors.capture import StereoCapturer, frame_rng
+
+    scenario = scenes.load_scenario("default")
+    world = scenario.world_at(240.0)
+    index = 2 * 6  # the third fill state's first condition, day with the auger off
+    cap = StereoCapturer(scenario.camera("ipm")).capture(world, frame_rng(scenario.seed, index))
+    hint = gnss_hint(scenario, world, index)
+    tracked = TrackingStereoIPM().analyse(cap.left, cap.right, cap.rig, hint, world.cart, 240.0)
+    assert tracked.track is not None
+    if tracked.T_world_cart is not None:
+        moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
+        assert moved < 0.05, (moved, tracked.track.fit)
+    else:
+        assert tracked.result.reason == "cart_lost"
