@@ -189,7 +189,7 @@ def test_no_confident_pose_where_the_points_disagree_with_the_edges() -> None:
     tracked = TrackingStereoIPM().analyse(cap.left, cap.right, cap.rig, hint, world.cart, 240.0)
     assert tracked.track is not None
     if tracked.T_world_cart is not None:
-        moved, yaw = _pose_error(tracked.T_world_cart, world.T_world_cart)
+        moved, _ = _pose_error(tracked.T_world_cart, world.T_world_cart)
         assert moved < 0.05, (moved, tracked.track.fit)
     else:
         assert tracked.result.reason == "cart_lost"
