@@ -125,7 +125,7 @@ def test_stereo_windows_give_the_full_frames_run(
     assert all(w is None for w in formed)
     assert set(windowed.series["status"]) == {"active"}
     for key, values in windowed.series.items():
-        kind = object if key in ("reason", "status", "row") else float
+        kind = object if key in ("reason", "status", "row", "ipm_reason") else float
         np.testing.assert_array_equal(
             np.asarray(values, dtype=kind), np.asarray(full.series[key], dtype=kind), err_msg=key
         )
@@ -154,7 +154,7 @@ def test_sensing_ahead_gives_the_run_sensed_after_control() -> None:
     assert after.metrics["ticks_sensed_ahead"] == 0
     assert ahead.series["auger_on"][0] == 1  # on from off at the start: that guess is dropped
     for key, values in ahead.series.items():
-        kind = object if key in ("reason", "status", "row") else float
+        kind = object if key in ("reason", "status", "row", "ipm_reason") else float
         np.testing.assert_array_equal(
             np.asarray(values, dtype=kind), np.asarray(after.series[key], dtype=kind), err_msg=key
         )
