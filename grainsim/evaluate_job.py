@@ -167,6 +167,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--resolution", default=None, help="WIDTHxHEIGHT (default: the camera's)")
     p.add_argument("--p", type=int, default=DEFAULT_P, help="Eq. 6.11 half-window along x")
     p.add_argument("--q", type=int, default=DEFAULT_Q, help="Eq. 6.11 half-window across")
+    add_ipm_argument(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd)
+
+
+def add_ipm_argument(p: argparse.ArgumentParser) -> None:
+    """``--ipm``: which reference IPM a command runs (:data:`grainsim.evaluation.IPM_MODES`;
+    ``evaluate-frames`` and ``placement``)."""
     p.add_argument(
         "--ipm",
         default=DEFAULT_IPM,
@@ -175,5 +183,3 @@ def add_parser(sub: Any) -> None:
             f"in the field) or {IPM_MODES[1]} (handed the true cart pose, privileged)"
         ),
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd)

@@ -16,7 +16,8 @@ from typing import Any
 
 from grainsim.cli_args import add_executor_arguments
 from grainsim.errors import UsageError, shown
-from grainsim.evaluation import CONDITIONS, DEFAULT_IPM, DEFAULT_STATES, IPM_MODES
+from grainsim.evaluate_job import add_ipm_argument
+from grainsim.evaluation import CONDITIONS, DEFAULT_STATES
 from grainsim.placement_spec import load_mounts
 from grainsim.placement_study import (
     DEFAULT_CONDITIONS,
@@ -164,14 +165,7 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--camera", default=None, help="stereo camera (default: the first one)")
     p.add_argument("--resolution", default=None, help="WIDTHxHEIGHT (default: the camera's)")
-    p.add_argument(
-        "--ipm",
-        default=DEFAULT_IPM,
-        help=(
-            f"reference IPM: {IPM_MODES[0]} (default; finds the cart from the GNSS hint, as "
-            f"in the field) or {IPM_MODES[1]} (handed the true cart pose, privileged)"
-        ),
-    )
+    add_ipm_argument(p)
     add_executor_arguments(p)
     p.add_argument("--top", type=int, default=10, help="rows of the final table (default 10)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
